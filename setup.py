@@ -4,7 +4,11 @@ from catkin_pkg.python_setup import generate_distutils_setup
 
 setup(**generate_distutils_setup(packages=[
     "industrial_motion",
-    "industrial_motion.kinematics",
+    "industrial_motion.model",
+    "industrial_motion.model.kinematics",
+    "industrial_motion.planning",
+    "industrial_motion.timing",
+    "industrial_motion.execution",
     "industrial_motion.hardware",
     "industrial_motion.ethercat",
     "industrial_motion.ethercat.virtual",

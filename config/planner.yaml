@@ -1,4 +1,4 @@
-# motion_planner (industrial_motion.trajectory_generator.PlannerConfig), SI units.
+# motion_planner (industrial_motion.planning.generators.PlannerConfig), SI units.
 # Loaded into the node's private namespace by launch/planner.launch.
 default_tcp_speed: 0.25      # m/s, LIN/CIRC speed when the request's tcp_speed is 0
 max_step: 0.002              # m, largest distance between LIN/CIRC waypoints (paper ΔL); joint steps then stay below the scene motion_check_resolution, so the waypoint batch check covers the segments

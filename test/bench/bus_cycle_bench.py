@@ -23,10 +23,10 @@ import numpy as np
 import psutil
 
 from industrial_motion.ethercat.config import load_config
-from industrial_motion.ethercat.master import EthercatMaster, SafetyLimits
+from industrial_motion.ethercat.master import EthercatMaster
 from industrial_motion.ethercat.virtual import veth
 from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
-from industrial_motion.robot import load_robot_by_name
+from industrial_motion.model.robot import load_robot_by_name
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 EMULATOR_PRIORITY = 90       # SCHED_FIFO, above the master's cycle thread (80): it polls for the reply
@@ -89,7 +89,7 @@ def main():
                 os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(EMULATOR_PRIORITY))
         config = load_config(os.path.join(REPO, "config", "ethercat.yaml"), interface=pair.master_if)
         model = load_robot_by_name("irb120")
-        master = EthercatMaster(config, SafetyLimits.from_robot_model(model, config.joint_names))
+        master = EthercatMaster(config, model.limits.reordered(config.joint_names))
         if args.process_priority:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.process_priority))
         master.start()

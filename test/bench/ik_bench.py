@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """IK benchmark: solve rate and time per pose for each robot and solver.
 
-Protocol (issue 2, after TRAC-IK's benchmark): N random reachable poses per robot (FK of joint
+Protocol (after TRAC-IK's benchmark): N random reachable poses per robot (FK of joint
 configurations drawn uniformly within the limits, fixed generator seed), seed at mid-limits,
 a pose counts as solved if FK(q) is within 1e-5 m and 1e-5 rad of it and q is within the
 limits; iterative solvers get a 5 ms budget per pose (random restarts inside it).
@@ -26,11 +26,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "src"))
 
-from industrial_motion.kinematics import fk_batch  # noqa: E402
-from industrial_motion.kinematics.ik_analytic import AnalyticIk  # noqa: E402
-from industrial_motion.kinematics.ik_kdl import KdlIk  # noqa: E402
-from industrial_motion.kinematics.pose import pose_errors  # noqa: E402
-from industrial_motion.robot import load_robot, robot_paths  # noqa: E402
+from industrial_motion.model.kinematics import fk_batch  # noqa: E402
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk  # noqa: E402
+from industrial_motion.model.kinematics.ik_kdl import KdlIk  # noqa: E402
+from industrial_motion.model.kinematics.pose import pose_errors  # noqa: E402
+from industrial_motion.model.robot import load_robot, robot_paths  # noqa: E402
 
 TOLERANCE = 1e-5  # m and rad
 BUDGET = 0.005  # s, iterative solvers

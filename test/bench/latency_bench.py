@@ -54,7 +54,7 @@ def main():
         import rospy
         from trajectory_msgs.msg import JointTrajectoryPoint
 
-        from industrial_motion.kinematics import fk
+        from industrial_motion.model.kinematics import fk
         from industrial_motion.msg import FollowJointTrajectoryGoal
         from industrial_motion.srv import PlanMotion, PlanMotionRequest
         from stack_fixture import StackFixture

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the Cartesian-path and OMPL stack (issue 3): prints one table.
+"""Benchmark of the Cartesian-path and OMPL stack: prints one table.
 
 - 500 mm LIN and 180° CIRC of radius 150 mm, 1 mm step, IRB 120, turned into a checked joint path
   (IK on one branch, limits, singularity, jump, deviation refinement, collisions against config/scene.yaml):
@@ -8,7 +8,7 @@
 - OMPL RRTConnect from the demo home to the demo start around the scene box: planning time (solve only) and
   total time (checks, simplification and the fine re-check included), median over 20 runs; OMPL's RNG is seeded
   once (ompl.util.RNG.setSeed(1)), so the 20 runs use a reproducible sequence of 20 random streams.
-Targets (issue 3): path <= 20 ms, deviation <= 0.01 mm, RRTConnect median <= 100 ms.
+Targets: path <= 20 ms, deviation <= 0.01 mm, RRTConnect median <= 100 ms.
 """
 import os
 import statistics
@@ -19,12 +19,13 @@ import numpy as np
 from ompl import util as ou
 from scipy.spatial.transform import Rotation
 
-from industrial_motion.cartesian import arc_waypoints, line_waypoints
-from industrial_motion.collision import CollisionScene, config_dir, load_scene_yaml
-from industrial_motion.kinematics import fk_batch
-from industrial_motion.ompl_planner import FINAL_CHECK_FACTOR, OmplPlanner
-from industrial_motion.path import DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, analytic_ik, joint_path
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
+from industrial_motion.planning.acm import config_dir
+from industrial_motion.planning.collision import CollisionScene, load_scene_yaml
+from industrial_motion.model.kinematics import fk_batch
+from industrial_motion.planning.ompl_planner import FINAL_CHECK_FACTOR, OmplPlanner
+from industrial_motion.planning.joint_path import DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, analytic_ik, joint_path
+from industrial_motion.model.robot import load_robot, robot_paths
 
 RUNS = 20
 STEP = 0.001  # m

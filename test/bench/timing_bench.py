@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Benchmark of the time parameterization and the fine interpolation (issue 4).
+"""Benchmark of the time parameterization and the fine interpolation.
 
 Cases (IRB 120 limits from config/robot.yaml): a 500 mm LIN, a 180° CIRC (radius 0.15 m), an OMPL
 RRTConnect PTP path resampled to 10 waypoints around the obstacles of config/scene.yaml, and 100
 seeded random 6-joint paths (4-12 waypoints). On each, the same geometric path (not-a-knot cubic
 spline through the waypoints, parameterised by joint arc length) is timed by
 
-* ours: industrial_motion.timing.time_parameterize (joint limits only, so the three agree on the problem);
+* ours: industrial_motion.timing.topp.time_parameterize (joint limits only, so the three agree on the problem);
 * TOPP-RA (toppra 0.6.10) with its default gridpoints and default parametrizer (spline);
 * TOPP-RA with ParametrizeConstAccel.
 
@@ -27,14 +27,15 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
-from industrial_motion.cartesian import arc_waypoints, line_waypoints
-from industrial_motion.kinematics import fk, solve_ik
-from industrial_motion.kinematics.jacobian import jacobian_batch
-from industrial_motion.path import joint_path
-from industrial_motion.robot import load_robot, robot_paths
-from industrial_motion.spline import CubicSpline, LinearInterpolation, QuinticSegments, QuinticSpline
-from industrial_motion.timing import CartesianConstraint, time_parameterize
-from industrial_motion.trajectory import check_limits, sample_at_period
+from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
+from industrial_motion.model.kinematics import fk, solve_ik
+from industrial_motion.model.kinematics.jacobian import jacobian_batch
+from industrial_motion.planning.joint_path import joint_path
+from industrial_motion.model.robot import load_robot, robot_paths
+from industrial_motion.timing.spline import CubicSpline, LinearInterpolation, QuinticSegments, QuinticSpline
+from industrial_motion.timing.constraints import CartesianConstraint
+from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.trajectory import check_limits, sample_at_period
 
 PERIOD = 1e-3  # s, servo period
 RANDOM_PATHS = 100
@@ -116,8 +117,8 @@ def circ_case(model):
 
 
 def ompl_case(model):
-    from industrial_motion.collision import CollisionScene
-    from industrial_motion.ompl_planner import OmplPlanner
+    from industrial_motion.planning.collision import CollisionScene
+    from industrial_motion.planning.ompl_planner import OmplPlanner
     import os
     scene_path = os.path.join(os.path.dirname(robot_paths()[1]), "scene.yaml")
     scene = CollisionScene.from_config(model, scene_path=scene_path)
@@ -247,7 +248,7 @@ def main():
     rng = np.random.default_rng(7)
     k = 41
     times = np.linspace(0.0, 10.0, k)
-    from industrial_motion.trajectory import JointTrajectory
+    from industrial_motion.timing.trajectory import JointTrajectory
     wp = JointTrajectory(model.joint_names, times, np.cumsum(rng.normal(0, 0.1, (k, 6)), axis=0),
                          rng.normal(0, 0.2, (k, 6)), rng.normal(0, 0.5, (k, 6)))
     segs = QuinticSegments.from_waypoints(wp)

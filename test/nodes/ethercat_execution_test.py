@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from industrial_motion.controller import DEFAULT_ACTION_NS
+from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal, HardwareStatus
 from industrial_motion.srv import InjectFault
 

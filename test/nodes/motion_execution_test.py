@@ -12,14 +12,14 @@ import rospy
 import rostest
 
 from actionlib_msgs.msg import GoalStatus
-from industrial_motion.cartesian import LineSegment, circle_through
+from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import MoveItErrorCode
-from industrial_motion.kinematics import fk
-from industrial_motion.path import PathInCollision
+from industrial_motion.model.kinematics import fk
+from industrial_motion.planning.joint_path import PathInCollision
 from industrial_motion.ros.conversions import pose_from_matrix
 from industrial_motion.srv import ApplyScene, ApplySceneRequest, PlanMotionRequest
 from visualization_msgs.msg import Marker, MarkerArray
-from industrial_motion.tcp_deviation import polyline_distance, tcp_deviation
+from industrial_motion.planning.tcp_deviation import polyline_distance, tcp_deviation
 
 from stack_fixture import StackFixture
 

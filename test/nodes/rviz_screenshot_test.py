@@ -40,7 +40,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "unit"))
 from render_oracle import pinhole_project, robot_points  # noqa: E402
 
-from industrial_motion.robot import load_robot, robot_paths  # noqa: E402
+from industrial_motion.model.robot import load_robot, robot_paths  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.path.join(REPO, "config", "demo.rviz")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """rostest node for the snapshot node's ``~snapshot`` service (test/snapshot.test).
 
-Oracle: FK (industrial_motion.kinematics) of robot.py's visual shapes and of the TCP, projected with
+Oracle: FK (industrial_motion.model.kinematics) of robot.py's visual shapes and of the TCP, projected with
 the independent pinhole model of test/unit/render_oracle.py.
 """
 import os
@@ -22,8 +22,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "unit"))
 from render_oracle import pinhole_project, robot_points  # noqa: E402
 
-from industrial_motion.kinematics import fk  # noqa: E402
-from industrial_motion.robot import load_robot, robot_paths  # noqa: E402
+from industrial_motion.model.kinematics import fk  # noqa: E402
+from industrial_motion.model.robot import load_robot, robot_paths  # noqa: E402
 from industrial_motion.srv import Snapshot, SnapshotRequest  # noqa: E402
 from industrial_motion.viz.snapshot import DEFAULT_BACKGROUND  # noqa: E402
 

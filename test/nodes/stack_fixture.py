@@ -7,8 +7,8 @@ import numpy as np
 import rospy
 from sensor_msgs.msg import JointState
 
-from industrial_motion.controller import DEFAULT_ACTION_NS
-from industrial_motion.kinematics import fk
+from industrial_motion.ros.names import DEFAULT_ACTION_NS
+from industrial_motion.model.kinematics import fk
 from industrial_motion.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryActionResult, HardwareStatus,
                                    SetpointChunk)
 from industrial_motion.ros.conversions import ordered_positions, pose_from_matrix

@@ -14,12 +14,12 @@ from actionlib_msgs.msg import GoalStatus
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from industrial_motion.cartesian import LineSegment
+from industrial_motion.planning.cartesian import LineSegment
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import MoveItErrorCode
-from industrial_motion.kinematics import fk
+from industrial_motion.model.kinematics import fk
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
-from industrial_motion.tcp_deviation import tcp_deviation
+from industrial_motion.planning.tcp_deviation import tcp_deviation
 
 from stack_fixture import ACTION, StackFixture
 

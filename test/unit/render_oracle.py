@@ -1,6 +1,6 @@
 """Independent geometry oracle for the renderer tests (unit tests and test/nodes).
 
-Surface points sampled on URDF primitives, posed by hand or by industrial_motion.kinematics, and
+Surface points sampled on URDF primitives, posed by hand or by industrial_motion.model.kinematics, and
 projected with an OpenCV-style pinhole model (focal length from the vertical field of view,
 principal point at the image centre) written here, not with the renderer's OpenGL matrices.
 """
@@ -55,7 +55,7 @@ def silhouette_bbox(image, background=BACKGROUND):
 
 
 def shape_points(shape):
-    """Surface points of an industrial_motion.robot.Shape (robot.py's own URDF parse), link frame."""
+    """Surface points of an industrial_motion.model.robot.Shape (robot.py's own URDF parse), link frame."""
     if shape.kind == "box":
         local = box_points(np.array(shape.size))
     elif shape.kind == "cylinder":
@@ -70,7 +70,7 @@ def shape_points(shape):
 
 def robot_points(model, q, links=None):
     """Visual surface points of ``model`` at ``q`` in the base frame (kinematics.link_poses + model.visual)."""
-    from industrial_motion.kinematics import link_poses
+    from industrial_motion.model.kinematics import link_poses
 
     poses = dict(zip(model.link_names, link_poses(model, np.asarray(q, dtype=float))))
     chunks = []

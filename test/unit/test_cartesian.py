@@ -1,12 +1,13 @@
-"""LIN / CIRC coarse interpolation (paper Eq. 1-7, corrected per ERRATA)."""
+"""LIN / CIRC coarse interpolation (paper Eq. 1-7, corrected, see docs/paper.md)."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from industrial_motion.cartesian import (
+from industrial_motion.planning.cartesian import (
     CENTRE_DISTANCE_TOLERANCE, COLLINEAR_TOLERANCE, AmbiguousCircle, CentreNotEquidistant, CoincidentPoints,
-    CollinearPoints, InvalidStep, arc_waypoints, line_waypoints, rotation_angle, segment_count)
+    CollinearPoints, InvalidStep, arc_waypoints, line_waypoints, segment_count)
+from industrial_motion.model.rotations import relative_angle as rotation_angle
 from industrial_motion.errors import InvalidInput
 
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import yaml
 
-from industrial_motion.collision import (
-    AllowedCollisionMatrix, CollisionScene, DisabledPair, Obstacle, adjacent_link_pairs, config_dir,
-    default_acm_path, generate_allowed_collision_matrix, load_scene_yaml)
+from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, config_dir, default_acm_path
+from industrial_motion.planning.acm_generation import generate_allowed_collision_matrix
+from industrial_motion.planning.collision import CollisionScene, Obstacle, adjacent_link_pairs, load_scene_yaml
 from industrial_motion.errors import InvalidInput
-from industrial_motion.kinematics.fk import link_poses_kdl
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.model.kinematics.fk import link_poses_kdl
+from industrial_motion.model.robot import load_robot, robot_paths
 
 SCENE_YAML = os.path.join(config_dir(), "scene.yaml")
 
@@ -270,8 +270,8 @@ def _cube_stl(path, half, binary):
 def test_stl_mesh_collision_geometry_matches_the_equivalent_box(tmp_path, binary):
     from types import SimpleNamespace
 
-    from industrial_motion.collision import load_stl, robot_collision_shapes
-    from industrial_motion.robot import Shape
+    from industrial_motion.planning.collision import load_stl, robot_collision_shapes
+    from industrial_motion.model.robot import Shape
 
     path = tmp_path / "cube.stl"
     _cube_stl(path, 0.05, binary)
@@ -294,9 +294,9 @@ def test_stl_mesh_collision_geometry_matches_the_equivalent_box(tmp_path, binary
 def test_unsupported_robot_geometry_is_a_model_error(tmp_path):
     from types import SimpleNamespace
 
-    from industrial_motion.collision import robot_collision_shapes
+    from industrial_motion.planning.collision import robot_collision_shapes
     from industrial_motion.errors import RobotModelError
-    from industrial_motion.robot import Shape
+    from industrial_motion.model.robot import Shape
 
     dae = SimpleNamespace(link_names=("a",), collision={"a": (Shape("mesh", (1, 1, 1), np.eye(4), None, "x.dae"),)})
     with pytest.raises(RobotModelError, match="link 'a' collision mesh 'x.dae': only STL is supported"):

@@ -6,20 +6,21 @@ replaces everything at or after its first cycle) by an independent dict, not by 
 import numpy as np
 import pytest
 
-from industrial_motion.controller import (ControllerConfig, GoalPoint, GoalStatus, JointLimits, JointToleranceSpec,
+from industrial_motion.model.limits import JointLimits
+from industrial_motion.execution.executor import (ControllerConfig, GoalPoint, GoalStatus, JointToleranceSpec,
                                           TrajectoryExecutor, TrajectoryGoal)
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
 
 NAMES = ("j1", "j2", "j3")
 PERIOD = 0.001
-LIMITS = JointLimits(np.full(3, -3.0), np.full(3, 3.0), np.array([2.0, 2.0, 3.0]), np.array([10.0, 10.0, 20.0]))
+LIMITS = JointLimits(np.array([2.0, 2.0, 3.0]), np.array([10.0, 10.0, 20.0]), np.full(3, -3.0), np.full(3, 3.0))
 CONFIG = ControllerConfig(period=PERIOD)
 TOL = 1 + CONFIG.acceleration_limit_tolerance
 
 
 def quintic(t, T, delta):
-    """Rest-to-rest quintic (paper Eq. 11, corrected per ERRATA) and its derivatives, s -> rad."""
+    """Rest-to-rest quintic (paper Eq. 11, corrected, see docs/paper.md) and its derivatives, s -> rad."""
     s = np.clip(t / T, 0.0, 1.0)
     p = delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
     v = delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / T

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput, RobotModelError, UnreachablePose
-from industrial_motion.kinematics import (
+from industrial_motion.model.kinematics import (
     fk,
     fk_batch,
     fk_kdl,
@@ -23,11 +23,11 @@ from industrial_motion.kinematics import (
     solve_ik,
     solve_ik_batch,
 )
-from industrial_motion.kinematics.fk import STACKED_BATCH_MAX, jacobian_kdl, joint_axes_batch, link_poses_kdl
-from industrial_motion.kinematics.ik_analytic import AnalyticIk
-from industrial_motion.kinematics.ik_kdl import KdlIk, solve_kdl
-from industrial_motion.kinematics.pose import pose_errors
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.model.kinematics.fk import STACKED_BATCH_MAX, jacobian_kdl, joint_axes_batch, link_poses_kdl
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
+from industrial_motion.model.kinematics.ik_kdl import KdlIk, solve_kdl
+from industrial_motion.model.kinematics.pose import pose_errors
+from industrial_motion.model.robot import load_robot, robot_paths
 
 ROBOTS = ("irb120", "ur5")
 ROUND_TRIP_POSES = 1000
@@ -102,7 +102,7 @@ def test_jacobian_equals_kdl(model):
 
 
 def test_jacobian_matches_finite_differences_of_fk(model):
-    from industrial_motion.kinematics.pose import rotation_log
+    from industrial_motion.model.rotations import rotvec as rotation_log
 
     h = 1e-6
     for qi in random_configurations(model, 10, 6):
@@ -491,7 +491,7 @@ def _modified_irb120():
     """The IRB 120 URDF changed in every way the analytic parameters depend on."""
     import yaml
 
-    from industrial_motion.robot import load_robot_from_xml
+    from industrial_motion.model.robot import load_robot_from_xml
 
     urdf_path, config_path = robot_paths("irb120")
     xml = open(urdf_path).read()
@@ -538,7 +538,7 @@ def test_analytic_parameters_are_derived_from_the_urdf_not_typed_in():
 def test_analytic_solver_refuses_a_wrist_whose_axes_do_not_meet():
     import yaml
 
-    from industrial_motion.robot import load_robot_from_xml
+    from industrial_motion.model.robot import load_robot_from_xml
 
     urdf_path, config_path = robot_paths("irb120")
     xml = open(urdf_path).read().replace('<origin xyz="0.072 0 0" rpy="0 0 0"/>', '<origin xyz="0.072 0.01 0" rpy="0 0 0"/>')

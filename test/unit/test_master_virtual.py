@@ -16,7 +16,8 @@ pysoem = pytest.importorskip("pysoem")
 
 from industrial_motion.ethercat import cia402  # noqa: E402
 from industrial_motion.ethercat.config import config_from_dict, load_config  # noqa: E402
-from industrial_motion.ethercat.master import (BringUpError, EthercatMaster, FaultCause, SafetyLimits,  # noqa: E402
+from industrial_motion.model.limits import JointLimits  # noqa: E402
+from industrial_motion.ethercat.master import (BringUpError, EthercatMaster, FaultCause,  # noqa: E402
                                                SlaveMismatch)
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
 from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess  # noqa: E402
@@ -27,8 +28,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 ETHERCAT_CONFIG = os.path.join(REPO, "config", "ethercat.yaml")
 VIRTUAL_CONFIG = os.path.join(REPO, "config", "virtual_drives.yaml")
 N = 6
-LIMITS = SafetyLimits(lower=np.full(N, -2.5), upper=np.full(N, 2.5), max_velocity=np.full(N, 2.0),
-                      max_acceleration=np.full(N, 10.0))
+LIMITS = JointLimits(lower=np.full(N, -2.5), upper=np.full(N, 2.5), max_velocity=np.full(N, 2.0),
+                     max_acceleration=np.full(N, 10.0))
 #: SCHED_FIFO priority of the emulator threads: above the master's cycle thread (config 80), which
 #: busy-polls for the reply and would otherwise keep an emulator on the same core from answering.
 EMULATOR_PRIORITY = 90
@@ -153,8 +154,8 @@ def test_mismatched_product_code_is_refused_naming_the_slave(rig):
 def test_missing_slave_is_refused_naming_it(rig):
     raw = _raw_config(rig.master_if)
     raw["slaves"].append(dict(raw["slaves"][-1], name="j7_drive", joint="joint_7"))
-    limits = SafetyLimits(*(np.append(getattr(LIMITS, f), getattr(LIMITS, f)[-1]) for f in
-                            ("lower", "upper", "max_velocity", "max_acceleration")))
+    limits = JointLimits(**{f: np.append(getattr(LIMITS, f), getattr(LIMITS, f)[-1]) for f in
+                            ("lower", "upper", "max_velocity", "max_acceleration")})
     with pytest.raises(SlaveMismatch, match=r"slave 7 'j7_drive'.* is missing: only 6 slaves found"):
         EthercatMaster(config_from_dict(raw), limits).start()
 
@@ -217,7 +218,7 @@ def test_setpoint_step_beyond_velocity_limit_is_refused_and_drives_hold(rig):
 def test_setpoint_beyond_joint_limit_is_refused(rig):
     upper = LIMITS.upper.copy()
     upper[4] = 0.3  # joint 5: rad
-    limits = SafetyLimits(LIMITS.lower, upper, LIMITS.max_velocity, LIMITS.max_acceleration)
+    limits = JointLimits(LIMITS.max_velocity, LIMITS.max_acceleration, LIMITS.lower, upper)
     master = rig.start(limits=limits)
     delta = np.zeros(N)
     delta[4] = 0.6  # joint 5 towards +0.6 rad > upper 0.3 rad, peak 0.56 rad/s

@@ -5,14 +5,15 @@ import numpy as np
 import pytest
 from ompl import util as ou
 
-from industrial_motion.collision import CollisionScene, Obstacle, config_dir, load_scene_yaml
+from industrial_motion.planning.acm import config_dir
+from industrial_motion.planning.collision import CollisionScene, Obstacle, load_scene_yaml
 from industrial_motion.errors import InvalidInput, MoveItErrorCode, UnreachablePose
-from industrial_motion.kinematics import fk
-from industrial_motion.ompl_planner import (
+from industrial_motion.model.kinematics import fk
+from industrial_motion.planning.ompl_planner import (
     FINAL_CHECK_FACTOR, GoalInCollision, GoalOutOfLimits, OmplPlanner, PlanningTimeout, StartInCollision,
     StartOutOfLimits, unwrap_into_limits)
-from industrial_motion.path import analytic_ik
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.planning.joint_path import analytic_ik
+from industrial_motion.model.robot import load_robot, robot_paths
 
 ou.RNG.setSeed(1)  # before any OMPL random generator exists: the planners' sampling is reproducible
 SCENE = config_dir() + "/scene.yaml"
@@ -102,7 +103,7 @@ def test_planner_chosen_by_name_plans_with_the_sampling_planner_when_asked(scene
 
 def _branch_blocking_sphere(model, scene, q_block, q_free):
     """A small sphere that collides with q_block and is >= 1 cm from the robot at q_free (grid search)."""
-    from industrial_motion.kinematics import link_poses
+    from industrial_motion.model.kinematics import link_poses
 
     elbow = link_poses(model, q_block)[3]
     for dx, dy, dz in itertools.product(np.linspace(-0.09, 0.09, 19), repeat=3):
@@ -196,7 +197,7 @@ def test_unwrap_into_limits_picks_the_equivalent_nearest_the_reference():
 
 
 def test_final_fine_recheck_falls_back_to_the_raw_path_then_fails(scene, monkeypatch):
-    from industrial_motion.ompl_planner import SimplifiedPathInCollision
+    from industrial_motion.planning.ompl_planner import SimplifiedPathInCollision
 
     planner = OmplPlanner(scene)
     calls = []
@@ -219,7 +220,7 @@ def test_final_fine_recheck_falls_back_to_the_raw_path_then_fails(scene, monkeyp
 def test_a_planner_path_that_does_not_join_start_and_goal_is_rejected(scene, monkeypatch):
     from ompl import geometric as og
 
-    from industrial_motion import ompl_planner
+    from industrial_motion.planning import ompl_planner
     from industrial_motion.errors import PlanningFailed
 
     monkeypatch.setitem(ompl_planner.PLANNERS, "AORRTC", og.AORRTC)  # returns a zero-length path (wheel 2.0.1)

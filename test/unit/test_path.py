@@ -3,16 +3,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from industrial_motion.cartesian import arc_waypoints, line_waypoints
-from industrial_motion.collision import CollisionScene, Obstacle
+from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
+from industrial_motion.planning.collision import CollisionScene, Obstacle
 from industrial_motion.errors import InvalidInput
-from industrial_motion.kinematics import fk, fk_batch, jacobian
-from industrial_motion.kinematics.fk import fk_kdl
-from industrial_motion.path import (
+from industrial_motion.model.kinematics import fk, fk_batch, jacobian
+from industrial_motion.model.kinematics.fk import fk_kdl
+from industrial_motion.planning.joint_path import (
     DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, BranchChange, DeviationNotMet, JointJump,
     JointPathOptions, PathInCollision, PathJointLimit, PathUnreachable, SingularPath, analytic_ik, joint_path,
     reference_manipulability)
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.model.robot import load_robot, robot_paths
 
 Q_A = np.array([0.3, 0.3, 0.2, 0.4, 0.8, 0.2])
 
@@ -116,7 +116,7 @@ def test_elbow_singularity_named_as_elbow(model):
     q[2] = ik.geometry.axis3_sign * psi3  # the elbow root where both q3 solutions merge
     p = fk(model, q)
     threshold = 0.02 * reference_manipulability(model)
-    from industrial_motion.kinematics import manipulability
+    from industrial_motion.model.kinematics import manipulability
     assert manipulability(model, q) < threshold
     q_start = q.copy()
     q_start[2] -= 0.2 * ik.geometry.axis3_sign
@@ -174,7 +174,7 @@ def test_joint_jump_of_a_numeric_ik_flip_is_caught():
     start = fk(ur5, q)
     path = joint_path(ur5, line_waypoints(start, shifted(start, [0.05, 0.1, 0.0]), max_step=0.002), q)
     assert path.branch is None and path.max_position_deviation <= DEFAULT_POSITION_TOLERANCE
-    from industrial_motion import path as path_module
+    from industrial_motion.planning import joint_path as path_module
 
     class Flipping(path_module._IkAlongPath):
         def solve(self, poses, seeds, indices):
@@ -270,7 +270,7 @@ def test_ik_mode_and_unreachable_messages_of_the_numeric_solvers(model):
 
 
 def test_missing_solution_on_the_start_branch_only_is_a_branch_change(model, monkeypatch):
-    from industrial_motion import path as path_module
+    from industrial_motion.planning import joint_path as path_module
 
     real = analytic_ik(model)
     branch = real.branch_of(Q_A)

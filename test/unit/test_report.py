@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.kinematics import fk_batch
-from industrial_motion.robot import load_robot, robot_paths
+from industrial_motion.model.kinematics import fk_batch
+from industrial_motion.model.robot import load_robot, robot_paths
 from industrial_motion.viz.report import (IdealGeometry, MotionRecord, cycle_report, load_motion_record,
                                           motion_metrics, save_motion_record, write_report)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput, JointLimitViolation, RobotModelError
-from industrial_motion.robot import (
+from industrial_motion.model.robot import (
     LIMIT_TOLERANCE,
     PACKAGE_ROOT,
     InvalidRobotConfig,
@@ -73,7 +73,7 @@ def test_irb120_limits_are_the_abb_published_values():
 
 
 def test_irb120_dimensions_are_the_abb_published_values():
-    from industrial_motion.kinematics import fk
+    from industrial_motion.model.kinematics import fk
 
     m = load_robot(*robot_paths("irb120"))
     # zero pose: flange at x = 302 + 72 mm, z = 290 + 270 + 70 mm, tool z along +x
@@ -117,7 +117,7 @@ def _link_collisions(model, q):
     """Pairs of non-adjacent chain links whose collision primitives intersect (FCL)."""
     import fcl
 
-    from industrial_motion.kinematics import link_poses
+    from industrial_motion.model.kinematics import link_poses
 
     poses = link_poses(model, q)
     objects = []
@@ -286,7 +286,7 @@ def test_show_robot_prints_both_robots_and_an_exact_round_trip():
     import subprocess
     import sys
 
-    from industrial_motion.robot import PACKAGE_ROOT
+    from industrial_motion.model.robot import PACKAGE_ROOT
 
     out = subprocess.run(
         [sys.executable, os.path.join(PACKAGE_ROOT, "scripts", "show_robot")],

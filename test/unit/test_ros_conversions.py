@@ -3,32 +3,62 @@ import numpy as np
 import pytest
 import rospy
 
-from industrial_motion.controller import SetpointRows
+from industrial_motion.execution.executor import SetpointRows
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, MoveItErrorCode, TrajectoryRejected, UnreachablePose
 from industrial_motion.hardware.interface import HardwareStatusData
 from industrial_motion.msg import FollowJointTrajectoryGoal, JointTolerance
-from industrial_motion.robot import rpy_matrix
+from industrial_motion.model.rotations import rpy_matrix
 from industrial_motion.ros.conversions import (chunk_from_msg, chunk_to_msg, goal_from_msg, matrix_from_pose,
-                                               pose_from_matrix, quaternion_from_matrix, status_to_msg,
+                                               pose_from_matrix, status_to_msg,
                                                trajectory_from_msg, trajectory_to_msg)
 from industrial_motion.ros.error_codes import plan_error, trajectory_result
-from industrial_motion.trajectory import JointTrajectory
+from industrial_motion.timing.trajectory import JointTrajectory
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 
+def _elementary(axis, angle):
+    """Rotation about a coordinate axis, written out (the oracle: no library code)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def _rodrigues(axis, angle):
+    """Rotation matrix of a unit axis and an angle (Rodrigues' formula), and its quaternion (x, y, z, w)."""
+    u = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    return r, np.append(u * np.sin(angle / 2), np.cos(angle / 2))
+
+
 @pytest.mark.parametrize("rpy", [(0, 0, 0), (np.pi, 0, 0), (0.3, -1.2, 2.9), (np.pi, 0.0, np.pi / 2), (0, np.pi, 0)])
-def test_pose_round_trip_and_quaternion_convention_xyzw(rpy):
+def test_urdf_rpy_is_fixed_axis_x_then_y_then_z(rpy):
+    roll, pitch, yaw = rpy
+    expected = _elementary("z", yaw) @ _elementary("y", pitch) @ _elementary("x", roll)
+    np.testing.assert_allclose(rpy_matrix(*rpy), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("axis, angle", [((0, 0, 1), 0.0), ((1, 0, 0), np.pi), ((0.3, -0.5, 0.8), 2.9),
+                                         ((1, 1, 0), np.pi / 2), ((0, 1, 0), 1e-7), ((-0.2, 0.1, 0.9), 3.1)])
+def test_pose_message_carries_the_quaternion_x_y_z_w_of_the_matrix(axis, angle):
+    r, q = _rodrigues(axis, angle)
     m = np.eye(4)
-    m[:3, :3] = rpy_matrix(*rpy)
+    m[:3, :3] = r
     m[:3, 3] = [0.1, -0.2, 0.3]
-    np.testing.assert_allclose(matrix_from_pose(pose_from_matrix(m)), m, atol=1e-12)
-    q = quaternion_from_matrix(m[:3, :3])
-    assert q.shape == (4,) and np.linalg.norm(q) == pytest.approx(1.0)
+    pose = pose_from_matrix(m)
+    got = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w])
+    sign = 1.0 if got @ q >= 0 else -1.0  # q and -q are the same rotation
+    np.testing.assert_allclose(sign * got, q, atol=1e-12)
+    assert (pose.position.x, pose.position.y, pose.position.z) == (0.1, -0.2, 0.3)
+    np.testing.assert_allclose(matrix_from_pose(pose), m, atol=1e-12)
 
 
-def test_quaternion_of_a_rotation_about_z_is_sin_cos_half_angle():
-    q = quaternion_from_matrix(rpy_matrix(0.0, 0.0, 0.8))
-    np.testing.assert_allclose(np.abs(q), [0, 0, np.sin(0.4), np.cos(0.4)], atol=1e-12)
+def test_a_non_unit_quaternion_in_a_pose_message_is_normalised():
+    r, q = _rodrigues((0.3, -0.5, 0.8), 1.1)
+    pose = pose_from_matrix(np.eye(4))
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = 2.5 * q
+    np.testing.assert_allclose(matrix_from_pose(pose)[:3, :3], r, atol=1e-12)
 
 
 def test_zero_quaternion_is_rejected():

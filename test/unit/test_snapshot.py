@@ -2,7 +2,7 @@
 
 The oracle is independent of the renderer: the test computes the toy arm's forward kinematics
 by hand (a two-joint arm whose link poses are rotations about z and y; for the IRB 120,
-industrial_motion.kinematics with robot.py's own parse of the visual shapes), samples points on
+industrial_motion.model.kinematics with robot.py's own parse of the visual shapes), samples points on
 the surface of every visual primitive, and projects them with an OpenCV-style pinhole model
 (render_oracle.py: focal length from the field of view, principal point at the image centre),
 not with the renderer's OpenGL matrices.
@@ -313,7 +313,7 @@ def test_unknown_base_link_and_missing_mesh_package_are_rejected():
         RobotVisual(urdf)
 
 
-# --- the package's robot (IRB 120 URDF, FK from industrial_motion.kinematics) ------------------
+# --- the package's robot (IRB 120 URDF, FK from industrial_motion.model.kinematics) ------------------
 ROBOT_CAMERA = Camera(eye=(1.2, -1.0, 0.8), target=(0.25, 0.0, 0.35), width=400, height=320)
 Q_A = np.array([0.4, 0.3, -0.2, 0.5, 0.6, 0.0])
 Q_B = np.array([0.4, -0.4, 0.5, -0.3, 1.0, 0.5])   # joint 1 unchanged: base and link_1 stay put
@@ -321,14 +321,14 @@ Q_B = np.array([0.4, -0.4, 0.5, -0.3, 1.0, 0.5])   # joint 1 unchanged: base and
 
 @pytest.fixture(scope="module")
 def irb120():
-    from industrial_motion.robot import load_robot, robot_paths
+    from industrial_motion.model.robot import load_robot, robot_paths
 
     return load_robot(*robot_paths("irb120"))
 
 
 @pytest.mark.parametrize("q", [Q_A, Q_B, np.zeros(6)])
 def test_irb120_silhouette_matches_projected_fk_of_its_links(renderer, irb120, q):
-    from industrial_motion.kinematics import link_poses
+    from industrial_motion.model.kinematics import link_poses
     from industrial_motion.viz.snapshot import robot_scene
 
     img = renderer.render(robot_scene(irb120, q, grid=None), ROBOT_CAMERA, RenderStyle(background=BACKGROUND))
@@ -493,7 +493,7 @@ def test_urdf_with_collada_mesh_renders_its_projected_silhouette(renderer, tmp_p
 
 
 def test_motion_view_frames_the_motion_and_draws_its_path_and_ghosts(renderer, irb120):
-    from industrial_motion.kinematics import fk, link_poses
+    from industrial_motion.model.kinematics import fk, link_poses
     from industrial_motion.viz.snapshot import motion_view
 
     Q = np.linspace(Q_A, Q_B, 50)

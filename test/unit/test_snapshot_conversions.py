@@ -112,7 +112,7 @@ def test_joint_positions_are_taken_by_name_and_missing_joints_named():
 
 
 def test_obstacle_and_line_strip_markers_round_trip_through_the_store():
-    from industrial_motion.collision import Obstacle
+    from industrial_motion.planning.collision import Obstacle
 
     pose = np.eye(4)
     pose[:3, 3] = (0.4, 0.1, 0.2)
@@ -131,7 +131,7 @@ def test_obstacle_and_line_strip_markers_round_trip_through_the_store():
 
 
 def test_shared_obstacle_markers_use_full_extents_names_and_the_given_default_color():
-    from industrial_motion.collision import Obstacle
+    from industrial_motion.planning.collision import Obstacle
     from industrial_motion.ros import markers
     from industrial_motion.viz.snapshot import OBSTACLE_COLOR
 

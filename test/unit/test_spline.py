@@ -1,4 +1,4 @@
-"""Fine interpolation: the quintic PTP of paper Eq. 11 (corrected per ERRATA), quintic segments with
+"""Fine interpolation: the quintic PTP of paper Eq. 11 (corrected, see docs/paper.md), quintic segments with
 joint_trajectory_controller semantics, the global C4 quintic spline, cubic and linear interpolation."""
 import math
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.spline import (CubicSpline, LinearInterpolation, QuinticSegment, QuinticSegments,
+from industrial_motion.timing.spline import (CubicSpline, LinearInterpolation, QuinticSegment, QuinticSegments,
                                       QuinticSpline, ptp_quintic, ptp_quintic_duration)
-from industrial_motion.trajectory import JointTrajectory, KinematicState, sample_at_period
+from industrial_motion.timing.trajectory import JointTrajectory, KinematicState, sample_at_period
 
 NAMES = tuple(f"joint_{j + 1}" for j in range(6))
 VMAX = np.array([4.36, 4.36, 4.36, 5.59, 5.59, 7.33])
@@ -16,7 +16,7 @@ AMAX = np.array([21.8, 21.8, 21.8, 27.9, 27.9, 36.7])
 
 
 def eq11(theta0, thetaf, tf, t):
-    """Paper Eq. 11 as corrected in ERRATA.md, written out independently of the implementation."""
+    """Paper Eq. 11 as corrected in docs/paper.md, written out independently of the implementation."""
     t = np.asarray(t)[:, None]
     d = thetaf - theta0
     return theta0 + 10 * d * t ** 3 / tf ** 3 - 15 * d * t ** 4 / tf ** 4 + 6 * d * t ** 5 / tf ** 5

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.kinematics import fk
-from industrial_motion.robot import load_robot, robot_paths
-from industrial_motion.tcp_deviation import polyline_distance, tcp_deviation
+from industrial_motion.model.kinematics import fk
+from industrial_motion.model.robot import load_robot, robot_paths
+from industrial_motion.planning.tcp_deviation import polyline_distance, tcp_deviation
 
 MODEL = load_robot(*robot_paths("irb120"))
 Q = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])

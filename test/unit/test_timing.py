@@ -1,4 +1,4 @@
-"""Time parameterization under joint and Cartesian limits, and the stop along the path (issue 4).
+"""Time parameterization under joint and Cartesian limits, and the stop along the path.
 
 Oracles: the analytic trapezoid of a straight joint path, the 1-D bang-bang lower bound of every
 joint, TOPP-RA (toppra 0.6.10) on the same spline path, and the robot's Jacobian / FK (independent of
@@ -10,9 +10,13 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from industrial_motion.errors import InvalidInput, TimingError
-from industrial_motion.timing import (BoundaryStateOffPath, CartesianConstraint, GeometricPath, JointLimits,
-                                      UnreachableSpeed, stop_along_path, time_parameterize)
-from industrial_motion.trajectory import LIMIT_CHECK_RTOL, check_limits, sample_at_period
+from industrial_motion.model.limits import JointLimits
+from industrial_motion.timing.constraints import CartesianConstraint
+from industrial_motion.timing.grid import BoundaryStateOffPath, UnreachableSpeed
+from industrial_motion.timing.path import GeometricPath
+from industrial_motion.timing.stop import stop_along_path
+from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL, check_limits, sample_at_period
 
 PERIOD = 1e-3  # s
 VMAX = np.array([4.36332, 4.36332, 4.36332, 5.58505, 5.58505, 7.33038])
@@ -126,7 +130,7 @@ def test_one_joint_path_that_reverses_reaches_the_goal_stopping_at_every_reversa
 
 
 def test_waypoints_sampled_at_the_servo_period_replay_exactly_through_quintic_segments():
-    from industrial_motion.spline import QuinticSegments
+    from industrial_motion.timing.spline import QuinticSegments
     tp = time_parameterize(random_path(17, k=6), LIMITS)
     wp = tp.sampled_waypoints(PERIOD)
     assert wp.times[-1] == pytest.approx(tp.duration, abs=PERIOD)
@@ -265,8 +269,8 @@ def test_start_velocity_against_the_path_is_rejected():
     (dict(waypoints=np.array([[0.0, 0.0]])), InvalidInput, "at least 2"),
     (dict(waypoints=np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])), InvalidInput,
      r"waypoints\[0\] and waypoints\[1\] coincide"),
-    (dict(limits=JointLimits(np.array([1.0, 0.0]), np.ones(2))), InvalidInput, r"max_velocity\[1\] = 0.0 must be > 0"),
-    (dict(limits=JointLimits(np.ones(2), np.array([-1.0, 1.0]))), InvalidInput, r"max_acceleration\[0\] = -1.0"),
+    (dict(limits=lambda: JointLimits(np.array([1.0, 0.0]), np.ones(2))), InvalidInput, r"max_velocity\[1\] = 0.0 must be > 0"),
+    (dict(limits=lambda: JointLimits(np.ones(2), np.array([-1.0, 1.0]))), InvalidInput, r"max_acceleration\[0\] = -1.0"),
     (dict(limits=JointLimits(np.ones(3), np.ones(3))), InvalidInput, "2 joints"),
     (dict(velocity_scaling=0.0), InvalidInput, r"velocity_scaling = 0.0 must lie in \(0, 1\]"),
     (dict(acceleration_scaling=1.01), InvalidInput, "acceleration_scaling = 1.01"),
@@ -277,8 +281,8 @@ def test_invalid_input_raises_a_typed_error_naming_the_value(kwargs, error, matc
     args = dict(waypoints=np.array([[0.0, 0.0], [1.0, 0.5]]), limits=JointLimits(np.ones(2), np.ones(2)))
     args.update(kwargs)
     waypoints, limits = args.pop("waypoints"), args.pop("limits")
-    with pytest.raises(error, match=match):
-        time_parameterize(waypoints, limits, **args)
+    with pytest.raises(error, match=match):  # bad limits are refused where they are built
+        time_parameterize(waypoints, limits() if callable(limits) else limits, **args)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -310,16 +314,16 @@ def test_timing_errors_carry_the_invalid_motion_plan_code():
 
 @pytest.fixture(scope="module")
 def robot():
-    from industrial_motion.robot import load_robot, robot_paths
+    from industrial_motion.model.robot import load_robot, robot_paths
     return load_robot(*robot_paths())
 
 
 @pytest.fixture(scope="module")
 def lin(robot):
     """A 500 mm LIN of the IRB 120 along -y at x = 0.35 m, z = 0.40 m (joint path of path.py)."""
-    from industrial_motion.cartesian import line_waypoints
-    from industrial_motion.kinematics import fk, solve_ik
-    from industrial_motion.path import joint_path
+    from industrial_motion.planning.cartesian import line_waypoints
+    from industrial_motion.model.kinematics import fk, solve_ik
+    from industrial_motion.planning.joint_path import joint_path
     q_seed = np.array([0.3, 0.2, 0.3, 0.1, 0.8, 0.2])
     start = fk(robot, q_seed)
     start[:3, 3] = [0.35, 0.25, 0.40]
@@ -330,7 +334,7 @@ def lin(robot):
 
 
 def tcp_twist(robot, samples):
-    from industrial_motion.kinematics.jacobian import jacobian_batch
+    from industrial_motion.model.kinematics.jacobian import jacobian_batch
     return np.einsum("kij,kj->ki", jacobian_batch(robot, samples.positions), samples.velocities)
 
 
@@ -349,9 +353,9 @@ def test_lin_cruises_at_exactly_the_commanded_speed(robot, lin, v):
 
 
 def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
-    from industrial_motion.cartesian import arc_waypoints
-    from industrial_motion.kinematics import fk, fk_batch, solve_ik
-    from industrial_motion.path import joint_path
+    from industrial_motion.planning.cartesian import arc_waypoints
+    from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
+    from industrial_motion.planning.joint_path import joint_path
     q_seed = np.array([0.0, 0.2, 0.3, 0.0, 0.9, 0.0])
     start = fk(robot, q_seed)
     start[:3, 3] = [0.40, 0.15, 0.35]
@@ -372,7 +376,7 @@ def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
 
 
 def test_lin_tcp_acceleration_and_rotation_speed_stay_within_cartesian_limits(robot, lin):
-    from industrial_motion.robot import CartesianLimits
+    from industrial_motion.model.robot import CartesianLimits
     jp, _, _ = lin
     limits = CartesianLimits(max_trans_vel=6.2, max_trans_acc=1.5, max_trans_dec=0.8, max_rot_vel=5.0)
     cart = CartesianConstraint.from_limits(jp.s, 1.0, limits, jp.angle)
@@ -384,8 +388,8 @@ def test_lin_tcp_acceleration_and_rotation_speed_stay_within_cartesian_limits(ro
     assert tangential.min() >= -0.8 * (1 + 1e-3)
     assert tangential.max() >= 1.5 * 0.99 and tangential.min() <= -0.8 * 0.99  # they bind
     # a LIN with a rotation: rotation speed bound
-    from industrial_motion.cartesian import line_waypoints
-    from industrial_motion.path import joint_path
+    from industrial_motion.planning.cartesian import line_waypoints
+    from industrial_motion.planning.joint_path import joint_path
     from scipy.spatial.transform import Rotation
     _, start, _ = lin
     goal = start.copy()
@@ -402,7 +406,7 @@ def test_lin_tcp_acceleration_and_rotation_speed_stay_within_cartesian_limits(ro
 
 
 def test_stop_along_path_ends_at_rest_on_the_line_within_limits(robot, lin):
-    from industrial_motion.kinematics import fk_batch
+    from industrial_motion.model.kinematics import fk_batch
     jp, start, goal = lin
     cart = CartesianConstraint.from_limits(jp.s, 1.0, robot.cartesian_limits, jp.angle)
     tp = time_parameterize(jp.positions, robot, cartesian=cart)
@@ -456,7 +460,7 @@ def test_stop_after_the_end_or_at_rest_holds():
 
 
 def test_velocity_scaling_scales_max_trans_vel_but_not_the_commanded_speed(robot, lin):
-    from industrial_motion.robot import CartesianLimits
+    from industrial_motion.model.robot import CartesianLimits
     jp, _, _ = lin
     limits = CartesianLimits(max_trans_vel=0.8, max_trans_acc=28.0, max_trans_dec=28.0, max_rot_vel=5.0)
     # scaled max_trans_vel 0.5 * 0.8 = 0.4 m/s binds below the commanded 1.0 m/s (the scaled joint
@@ -473,7 +477,7 @@ def test_velocity_scaling_scales_max_trans_vel_but_not_the_commanded_speed(robot
 
 
 def test_cartesian_constraint_from_poses_measures_path_length_and_rotation(lin):
-    from industrial_motion.robot import CartesianLimits
+    from industrial_motion.model.robot import CartesianLimits
     jp, _, _ = lin
     limits = CartesianLimits(max_trans_vel=2.0, max_trans_acc=28.0, max_trans_dec=28.0, max_rot_vel=5.0)
     cart = CartesianConstraint.from_poses(jp.poses, 0.5, limits)

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput, JointLimitViolation
-from industrial_motion.spline import ptp_quintic
-from industrial_motion.trajectory import (JointTrajectory, check_limits, require_within_limits,
+from industrial_motion.timing.spline import ptp_quintic
+from industrial_motion.timing.trajectory import (JointTrajectory, check_limits, require_within_limits,
                                           sample_at_period)
 
 NAMES = ("a", "b")

@@ -2,15 +2,15 @@
 import numpy as np
 import pytest
 
-from industrial_motion.cartesian import LineSegment, circle_through
-from industrial_motion.collision import CollisionScene
+from industrial_motion.planning.cartesian import LineSegment, circle_through
+from industrial_motion.planning.collision import CollisionScene
 from industrial_motion.errors import MotionError, MoveItErrorCode
-from industrial_motion.kinematics import fk, fk_batch
-from industrial_motion.ompl_planner import StartOutOfLimits
-from industrial_motion.robot import load_robot_by_name
-from industrial_motion.spline import QuinticSegments
-from industrial_motion.trajectory import sample_at_period
-from industrial_motion.trajectory_generator import (AuxMode, InvalidMotionRequest, MotionRequest, MotionType,
+from industrial_motion.model.kinematics import fk, fk_batch
+from industrial_motion.planning.ompl_planner import StartOutOfLimits
+from industrial_motion.model.robot import load_robot_by_name
+from industrial_motion.timing.spline import QuinticSegments
+from industrial_motion.timing.trajectory import sample_at_period
+from industrial_motion.planning.generators import (AuxMode, InvalidMotionRequest, MotionRequest, MotionType,
                                                     PlannerConfig, make_generators)
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.5, 0.0])

@@ -48,7 +48,7 @@ from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
                                                   JointStateData, Setpoint, SetpointBuffer, periods_from_ring)
-from industrial_motion.robot import LIMIT_TOLERANCE  # rad, float round-off of the interpolator
+from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 
 try:  # pysoem is a hard requirement of the master, but importing this module must not need it
     import pysoem
@@ -180,36 +180,6 @@ def _al_status_text(code):
     if pysoem is not None:
         return pysoem.al_status_code_to_string(code)
     return "unknown"
-
-
-@dataclass(frozen=True)
-class SafetyLimits:
-    """Per-joint limits the cycle enforces, in the configuration's joint order.
-
-    Attributes
-    ----------
-    lower, upper : (n,) array, rad
-    max_velocity : (n,) array, rad/s
-        A setpoint may move at most ``max_velocity * period * (1 + step_limit_margin)`` per cycle.
-    max_acceleration : (n,) array, rad/s^2
-        Used by the buffer's underrun stop and the master's fault stop.
-    """
-
-    lower: np.ndarray
-    upper: np.ndarray
-    max_velocity: np.ndarray
-    max_acceleration: np.ndarray
-
-    @classmethod
-    def from_robot_model(cls, model, joint_names):
-        """Limits of ``model`` (a RobotModel) reordered to ``joint_names``."""
-        try:
-            index = [model.joint_names.index(j) for j in joint_names]
-        except ValueError:
-            raise InvalidInput(f"ethercat joints {list(joint_names)} are not all joints of robot model "
-                               f"{list(model.joint_names)}") from None
-        return cls(np.asarray(model.lower, float)[index], np.asarray(model.upper, float)[index],
-                   np.asarray(model.max_velocity, float)[index], np.asarray(model.max_acceleration, float)[index])
 
 
 @dataclass(frozen=True)
@@ -350,21 +320,22 @@ class EthercatMaster(HardwareInterface):
     Parameters
     ----------
     config : EthercatConfig
-    limits : SafetyLimits
+    limits : JointLimits
         In ``config.joint_names`` order.
     clock : callable -> float, s
         Time source of the stamps (``rospy.get_time`` in the node). Pacing uses CLOCK_MONOTONIC.
     """
 
-    def __init__(self, config: EthercatConfig, limits: SafetyLimits, clock=time.time):
+    def __init__(self, config: EthercatConfig, limits: JointLimits, clock=time.time):
         self.config = config
         n = len(config.slaves)
-        for name in ("lower", "upper", "max_velocity", "max_acceleration"):
-            value = np.asarray(getattr(limits, name), dtype=float)
-            if value.shape != (n,) or not np.all(np.isfinite(value)):
-                raise InvalidInput(f"SafetyLimits.{name} = {value.tolist()} must be {n} finite values")
-        if np.any(np.asarray(limits.max_velocity) <= 0) or np.any(np.asarray(limits.max_acceleration) <= 0):
-            raise InvalidInput("SafetyLimits.max_velocity and max_acceleration must be > 0")
+        if tuple(limits.joint_names) != tuple(config.joint_names):
+            raise InvalidInput(f"limits are for joints {list(limits.joint_names)}, the bus drives "
+                               f"{list(config.joint_names)} (use JointLimits.reordered)")
+        for name in ("lower", "upper"):
+            value = getattr(limits, name)
+            if not np.all(np.isfinite(value)):
+                raise InvalidInput(f"limits.{name} = {value.tolist()} must be {n} finite values, rad")
         self.limits = limits
         self._n = n
         self._scaling = config.scaling()

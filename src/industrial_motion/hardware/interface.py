@@ -5,7 +5,7 @@ play setpoints from a :class:`SetpointBuffer`, one row per bus cycle, filled ahe
 the trajectory server with chunks (``msg/SetpointChunk.msg`` on ``hardware/setpoints``). ROS
 transport jitter therefore never reaches the bus: the cycle loop only indexes precomputed arrays.
 
-Buffer rules (design.md "Bridge", CONTRACTS.md "Hardware bridge"):
+Buffer rules (docs/architecture.md, "the bridge"):
 
 * ``write_chunk(first_cycle, ...)`` drops every row queued at or after ``first_cycle`` and
   appends the chunk, so a new goal replaces the old one from a cycle in the near future.

@@ -2,7 +2,7 @@
 hardware/cycle_periods.
 
 The setpoint stream is rebuilt from ``hardware/setpoints`` (msg/SetpointChunk) with the bridge's
-replacement rule (design.md "Bridge", SetpointChunk.msg): a chunk drops every row the stream held
+replacement rule (docs/architecture.md, SetpointChunk.msg): a chunk drops every row the stream held
 at or after its ``first_cycle``, then appends its own rows. Chunks are applied in the order they
 were recorded (the order the hardware received them).
 

@@ -10,54 +10,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from industrial_motion.controller import GoalPoint, JointToleranceSpec, SetpointRows, TrajectoryGoal
+from industrial_motion.execution.executor import GoalPoint, JointToleranceSpec, SetpointRows, TrajectoryGoal
 from industrial_motion.errors import InvalidInput
 from industrial_motion.hardware.interface import HardwareStatusData, JointStateData, SetpointChunkData
+from industrial_motion.model.rotations import matrix_from_quaternion, quaternion_from_matrix
 from industrial_motion.msg import HardwareStatus, SetpointChunk
-from industrial_motion.trajectory import JointTrajectory
-
-#: A quaternion whose norm is below this (dimensionless) has no orientation to normalise.
-MIN_QUATERNION_NORM = 1e-9
-
-
-# ---------------------------------------------------------------------------- poses
-def quaternion_from_matrix(rotation):
-    """Unit quaternion (x, y, z, w) of a (3, 3) rotation matrix (Shepperd's method)."""
-    r = np.asarray(rotation, dtype=float)
-    tr = np.trace(r)
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
-        q[i] = 0.25 * s
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
-
-
-def matrix_from_quaternion(xyzw):
-    """(3, 3) rotation matrix of a quaternion (x, y, z, w), normalised first.
-
-    Raises
-    ------
-    InvalidInput
-        The norm is not finite or below :data:`MIN_QUATERNION_NORM`.
-    """
-    x, y, z, w = (float(c) for c in xyzw)
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
-    if not np.isfinite(norm) or norm < MIN_QUATERNION_NORM:
-        raise InvalidInput(f"orientation quaternion (x, y, z, w) = ({x}, {y}, {z}, {w}) has norm {norm}, "
-                           f"expected a finite norm >= {MIN_QUATERNION_NORM:g}")
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
+from industrial_motion.timing.trajectory import JointTrajectory
 
 def matrix_from_pose(pose):
     """(4, 4) homogeneous matrix of a geometry_msgs/Pose (m)."""

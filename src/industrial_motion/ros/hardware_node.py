@@ -1,4 +1,4 @@
-"""ROS glue shared by sim_hardware and ethercat_master (CONTRACTS.md "Hardware bridge").
+"""ROS glue shared by sim_hardware and ethercat_master (docs/architecture.md, "the bridge").
 
 Subscribes ``hardware/setpoints`` (msg/SetpointChunk) into the hardware's SetpointBuffer and
 publishes ``joint_states`` (sensor_msgs/JointState, measured), ``hardware/status``

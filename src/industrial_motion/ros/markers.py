@@ -23,7 +23,7 @@ def obstacle_markers(obstacles, frame_id, default_color, colors=None, ns="scene"
 
     Parameters
     ----------
-    obstacles : sequence of industrial_motion.collision.Obstacle (name, shape, size m, base_M_obstacle (4, 4))
+    obstacles : sequence of industrial_motion.planning.collision.Obstacle (name, shape, size m, base_M_obstacle (4, 4))
     frame_id : str, the frame of the obstacle poses (the robot base)
     default_color : (4,) RGBA of obstacles not in ``colors``
     colors : mapping obstacle name -> (4,) RGBA, optional

@@ -1,15 +1,15 @@
 """Read the robot model and node configuration from the parameter server.
 
 description.launch puts the URDF text on ``robot_description`` and config/robot.yaml on
-``robot_config`` (the dict industrial_motion.robot.load_robot_from_xml takes).
+``robot_config`` (the dict industrial_motion.model.robot.load_robot_from_xml takes).
 """
 import dataclasses
 
 import rospy
 
-from industrial_motion.controller import ControllerConfig
+from industrial_motion.execution.executor import ControllerConfig
 from industrial_motion.errors import InvalidInput
-from industrial_motion.robot import load_robot_from_xml
+from industrial_motion.model.robot import load_robot_from_xml
 
 
 def robot_from_params(description_param="robot_description", config_param="robot_config"):

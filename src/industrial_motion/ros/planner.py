@@ -1,7 +1,7 @@
 """ROS glue of the motion_planner node: PlanMotion / ApplyScene services, markers, execution.
 
 * ``~plan_motion`` (srv/PlanMotion.srv): the request becomes a core
-  :class:`~industrial_motion.trajectory_generator.MotionRequest` (start state from
+  :class:`~industrial_motion.planning.generators.MotionRequest` (start state from
   ``joint_states`` when empty; goal pose / aux point transformed from a robot link frame to the
   base frame with the FK of the start state), the generator of its motion type plans it, and
   with ``execute: true`` the trajectory is sent to ``arm_controller/follow_joint_trajectory``;
@@ -19,18 +19,18 @@ from actionlib_msgs.msg import GoalStatus
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from industrial_motion.collision import CollisionScene, Obstacle
-from industrial_motion.controller import DEFAULT_ACTION_NS
+from industrial_motion.planning.collision import CollisionScene, Obstacle
+from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
-from industrial_motion.kinematics import link_poses
+from industrial_motion.model.kinematics import link_poses
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
-from industrial_motion.path import reference_manipulability
+from industrial_motion.planning.joint_path import reference_manipulability
 from industrial_motion.ros.conversions import (matrix_from_pose, ordered_positions, pose_array_from_matrices,
                                                trajectory_to_msg)
 from industrial_motion.ros.error_codes import plan_error
 from industrial_motion.ros.markers import line_strip_marker, obstacle_markers
 from industrial_motion.srv import ApplyScene, ApplySceneResponse, PlanMotion, PlanMotionResponse
-from industrial_motion.trajectory_generator import (AuxMode, InvalidMotionRequest, MotionRequest, MotionType,
+from industrial_motion.planning.generators import (AuxMode, InvalidMotionRequest, MotionRequest, MotionType,
                                                     make_generators)
 
 #: s, how long ``execute`` waits for the action server to accept the goal.

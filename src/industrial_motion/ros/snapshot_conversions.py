@@ -16,7 +16,7 @@ import numpy as np
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.ros import markers
-from industrial_motion.ros.conversions import matrix_from_quaternion
+from industrial_motion.model.rotations import matrix_from_quaternion
 from industrial_motion.ros.markers import line_strip_marker  # noqa: F401  (public name of this module)
 from industrial_motion.viz.snapshot import (OBSTACLE_COLOR, Camera, LineStrip, Shape, SphereList, box_mesh,
                                             cylinder_mesh, sphere_mesh)

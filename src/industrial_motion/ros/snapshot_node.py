@@ -33,9 +33,9 @@ from std_srvs.srv import Empty, EmptyResponse
 from visualization_msgs.msg import Marker, MarkerArray
 
 from industrial_motion.errors import MotionError
-from industrial_motion.kinematics import fk, link_poses
-from industrial_motion.robot import PACKAGE_ROOT, load_robot, robot_paths
-from industrial_motion.collision import load_scene_yaml
+from industrial_motion.model.kinematics import fk, link_poses
+from industrial_motion.model.robot import PACKAGE_ROOT, load_robot, robot_paths
+from industrial_motion.planning.collision import load_scene_yaml
 from industrial_motion.ros.snapshot_conversions import (MarkerStore, camera_from_request, joint_positions,
                                                         line_strip_marker, obstacle_markers)
 from industrial_motion.srv import Snapshot, SnapshotResponse

@@ -20,7 +20,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from industrial_motion.controller import DEFAULT_ACTION_NS, GoalStatus, JointLimits, TrajectoryExecutor
+from industrial_motion.execution.executor import GoalStatus, TrajectoryExecutor
+from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
 from industrial_motion.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryFeedback, HardwareStatus,
@@ -98,7 +99,7 @@ class TrajectoryServer:
         self._wait_for_hardware()
         q, _ = ordered_positions(self._joint_state, self.joint_names)
         self._handled_underruns = self._status.underrun_count
-        self.executor = TrajectoryExecutor(self.joint_names, JointLimits.of_model(model), config,
+        self.executor = TrajectoryExecutor(self.joint_names, model.limits, config,
                                            self.clock.now(), q)
         self._send_rows()
         self._server = actionlib.ActionServer(action_ns, FollowJointTrajectoryAction, self._on_goal,

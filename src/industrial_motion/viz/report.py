@@ -25,9 +25,9 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from industrial_motion.cartesian import LineSegment, circle_through
+from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
-from industrial_motion.kinematics import fk_batch
+from industrial_motion.model.kinematics import fk_batch
 from industrial_motion.viz.plots import distance_to_polyline
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
@@ -70,7 +70,7 @@ class IdealGeometry:
             raise InvalidInput("IdealGeometry.kind='arc' needs the interim point")
 
     def curve(self):
-        """The LineSegment / CircularArc of industrial_motion.cartesian (None for 'none')."""
+        """The LineSegment / CircularArc of industrial_motion.planning.cartesian (None for 'none')."""
         s, g = np.asarray(self.start, float), np.asarray(self.goal, float)
         if self.kind == "line":
             return LineSegment(s, g, float(np.linalg.norm(g - s)))

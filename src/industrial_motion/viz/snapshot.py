@@ -56,7 +56,8 @@ import numpy as np  # noqa: E402
 from OpenGL import GL, osmesa  # noqa: E402
 
 from industrial_motion.errors import InvalidInput, RobotModelError  # noqa: E402
-from industrial_motion.robot import resolve_mesh_path, rpy_matrix  # noqa: E402
+from industrial_motion.model.robot import resolve_mesh_path  # noqa: E402
+from industrial_motion.model.rotations import rpy_matrix  # noqa: E402
 from industrial_motion.viz.meshes import (TriangleMesh, box_mesh, cylinder_mesh, load_dae, load_stl,  # noqa: E402
                                           sphere_mesh, tube_triangles)
 
@@ -340,7 +341,7 @@ class RobotVisual:
     Notes
     -----
     :meth:`shapes` takes poses of some links (normally the chain from
-    ``industrial_motion.kinematics.link_poses``) and completes the rest of the tree through fixed
+    ``industrial_motion.model.kinematics.link_poses``) and completes the rest of the tree through fixed
     joints (in both directions, so a ``world`` parent of ``base_link`` or a ``flange`` child of
     ``tool0`` is placed); links behind movable joints outside the given poses are drawn with
     those joints at zero.
@@ -440,12 +441,12 @@ class RobotVisual:
 
 
 def robot_shapes(model, q, visual=None):
-    """Shapes of ``model`` (industrial_motion.robot.RobotModel) at joint positions ``q`` (n,) rad.
+    """Shapes of ``model`` (industrial_motion.model.robot.RobotModel) at joint positions ``q`` (n,) rad.
 
-    Link poses come from ``industrial_motion.kinematics.link_poses``; ``visual`` is a cached
+    Link poses come from ``industrial_motion.model.kinematics.link_poses``; ``visual`` is a cached
     :class:`RobotVisual` of ``model.urdf_xml`` (built when None).
     """
-    from industrial_motion.kinematics import link_poses
+    from industrial_motion.model.kinematics import link_poses
 
     if visual is None:
         visual = RobotVisual(model.urdf_xml, model.base_link)
@@ -520,7 +521,7 @@ def motion_view(model, Q, visual=None, scene_shapes=(), planned_path=None, execu
     -------
     MotionView(scene, camera), the camera from :func:`fit_camera` over the links along ``Q`` and the paths
     """
-    from industrial_motion.kinematics import fk_batch, link_poses_batch
+    from industrial_motion.model.kinematics import fk_batch, link_poses_batch
 
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     if Q.shape[0] < 1 or Q.shape[1] != model.n_joints:
@@ -566,7 +567,7 @@ def obstacle_shapes(obstacles, color=OBSTACLE_COLOR):
     ----------
     obstacles : iterable of objects with ``name``, ``shape`` ("box", "cylinder", "sphere"),
         ``size`` (box (x, y, z); cylinder (radius, length); sphere (radius,), m) and
-        ``base_M_obstacle`` (4, 4), e.g. ``industrial_motion.collision.Obstacle``
+        ``base_M_obstacle`` (4, 4), e.g. ``industrial_motion.planning.collision.Obstacle``
     color : (4,) RGBA, or a mapping obstacle name -> RGBA (missing names get OBSTACLE_COLOR)
     """
     out = []
@@ -585,11 +586,11 @@ def obstacle_shapes(obstacles, color=OBSTACLE_COLOR):
 
 
 def load_scene_shapes(path, color=OBSTACLE_COLOR):
-    """Shapes of the obstacles of a ``config/scene.yaml`` file (format of industrial_motion.collision).
+    """Shapes of the obstacles of a ``config/scene.yaml`` file (format of industrial_motion.planning.collision).
 
     An obstacle entry may carry an optional ``color: [r, g, b, a]`` used for drawing only.
     """
-    from industrial_motion.collision import load_scene_yaml
+    from industrial_motion.planning.collision import load_scene_yaml
 
     scene = load_scene_yaml(path)
     colors = {str(e.get("name")): tuple(e["color"]) for e in scene["raw"].get("obstacles", []) if "color" in e}

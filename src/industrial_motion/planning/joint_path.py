@@ -1,8 +1,8 @@
 """Joint path from a Cartesian LIN / CIRC path: IK along the path with branch continuity, and the checks
-that make the joint path follow the Cartesian one exactly (paper §III.C, corrected per ERRATA: every
+that make the joint path follow the Cartesian one exactly (paper §III.C, corrected, see docs/paper.md: every
 Cartesian waypoint is solved by IK, as MoveIt's Cartesian path does).
 
-For a :class:`~industrial_motion.cartesian.CartesianPath` and a start configuration, :func:`joint_path`
+For a :class:`~industrial_motion.planning.cartesian.CartesianPath` and a start configuration, :func:`joint_path`
 
 1. solves IK at every waypoint, seeded by the previous solution: with the analytic solver, every waypoint is
    solved on the analytic branch of the start configuration (one branch for the whole path; a waypoint
@@ -33,12 +33,13 @@ from functools import lru_cache
 from typing import Optional
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from industrial_motion.errors import (InCollision, InvalidInput, JointLimitViolation, MoveItErrorCode, PathInvalid,
                                       UnreachablePose)
-from industrial_motion.kinematics import fk, fk_batch, solve_ik
-from industrial_motion.kinematics.jacobian import jacobian_batch, manipulability_batch, singularity
+from industrial_motion.model import rotations
+from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
+from industrial_motion.model.kinematics.pose import pose_errors
+from industrial_motion.model.kinematics.jacobian import jacobian_batch, manipulability_batch, singularity
 
 DEFAULT_POSITION_TOLERANCE = 1e-5  # m (0.01 mm): TCP position deviation allowed between waypoints
 DEFAULT_ORIENTATION_TOLERANCE = np.deg2rad(0.01)  # rad (0.01°): TCP orientation deviation allowed
@@ -51,7 +52,6 @@ REFERENCE_SAMPLES = 2000  # seeded random configurations whose median manipulabi
 MAX_SUBDIVISION_DEPTH = 12  # a segment is halved at most this often (step / 4096)
 KDL_TOLERANCE = 1e-10  # m and rad: acceptance tolerance of the KDL solver (ik="kdl", LMA + Gauss-Newton polish)
 KDL_TIMEOUT = 0.05  # s: KDL budget per waypoint
-STEP_ANGLE_EXACT = 3.0  # rad: rotation steps above this use scipy's rotation vector (robust near π)
 
 
 class BranchChange(PathInvalid):
@@ -186,38 +186,17 @@ def reference_manipulability(model):
     return _reference_manipulability(id(model), model)
 
 
-def pose_deviation(base_M_a, base_M_b):
-    """Position (m) and rotation (rad) distances between poses (M, 4, 4) and (M, 4, 4) -> two (M,) arrays."""
-    dp = np.linalg.norm(base_M_a[:, :3, 3] - base_M_b[:, :3, 3], axis=1)
-    rel = np.einsum("mji,mjk->mik", base_M_a[:, :3, :3], base_M_b[:, :3, :3])
-    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
-    axis = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1)
-    return dp, np.arctan2(0.5 * np.linalg.norm(axis, axis=1), cos)  # accurate for small angles, unlike arccos
-
-
 def _twist_steps(poses):
-    """6-D steps [Δp; Δφ] (K-1, 6) between consecutive poses, Δφ the rotation vector in the base frame.
-
-    Δφ from the axis-angle of ``R_k^T R_{k+1}`` (atan2 form, exact for the small steps of a path; steps
-    above STEP_ANGLE_EXACT rad go through scipy, which handles angles near π).
-    """
+    """6-D steps [Δp; Δφ] (K-1, 6) between consecutive poses, Δφ the rotation vector in the base frame."""
     dp = np.diff(poses[:, :3, 3], axis=0)
-    r0, r1 = poses[:-1, :3, :3], poses[1:, :3, :3]
-    rel = np.swapaxes(r0, 1, 2) @ r1
-    axis = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1)
-    sin2 = np.linalg.norm(axis, axis=1)  # 2 sin(angle)
-    angle = np.arctan2(0.5 * sin2, 0.5 * (np.trace(rel, axis1=1, axis2=2) - 1.0))
-    scale = np.where(sin2 > 1e-300, angle / np.maximum(sin2, 1e-300), 0.5)  # angle / (2 sin angle) -> 1/2
-    local = axis * scale[:, None]
-    large = angle > STEP_ANGLE_EXACT
-    if large.any():
-        local[large] = Rotation.from_matrix(rel[large]).as_rotvec()
+    r0 = poses[:-1, :3, :3]
+    local = rotations.relative_rotvec(r0, poses[1:, :3, :3])
     return np.hstack([dp, (r0 @ local[:, :, None])[:, :, 0]])
 
 
 @lru_cache(maxsize=8)
 def _analytic_ik_cached(model_id, model):
-    from industrial_motion.kinematics.ik_analytic import AnalyticIk
+    from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
 
     return AnalyticIk(model) if AnalyticIk.supports(model) else None
 
@@ -238,7 +217,7 @@ class _IkAlongPath:
             raise InvalidInput(f"ik must be 'auto', 'analytic' or 'kdl', got '{mode}'")
         self._kdl = None
         if mode == "kdl":
-            from industrial_motion.kinematics.ik_kdl import KdlIk
+            from industrial_motion.model.kinematics.ik_kdl import KdlIk
 
             self._kdl = KdlIk(model, "lma_polish", KDL_TOLERANCE, KDL_TOLERANCE)
         else:
@@ -395,7 +374,7 @@ def _nearest_pattern(model, q):
 
 @lru_cache(maxsize=8)
 def _arm_length_cached(model_id, model):
-    from industrial_motion.kinematics.fk import joint_axes_batch
+    from industrial_motion.model.kinematics.fk import joint_axes_batch
 
     _, origins, tip = joint_axes_batch(model, np.zeros((1, len(model.joint_names))))
     return float(np.linalg.norm(tip[0] - origins[0, 1]))
@@ -433,8 +412,8 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
     ----------
     model : RobotModel
     cartesian_path : CartesianPath
-        From :func:`~industrial_motion.cartesian.line_waypoints` or
-        :func:`~industrial_motion.cartesian.arc_waypoints`; its first pose must be ``fk(q_start)``.
+        From :func:`~industrial_motion.planning.cartesian.line_waypoints` or
+        :func:`~industrial_motion.planning.cartesian.arc_waypoints`; its first pose must be ``fk(q_start)``.
     q_start : (n,) array, rad
     scene : CollisionScene, optional
         If given, every waypoint and segment is checked for collisions.
@@ -453,7 +432,7 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
     """
     q_start = model.check_configuration(q_start, "q_start")
     poses0 = cartesian_path.poses
-    dp, dr = pose_deviation(fk(model, q_start)[None], poses0[:1])
+    dp, dr = pose_errors(fk(model, q_start)[None], poses0[:1])
     if dp[0] > START_POSE_TOLERANCE or dr[0] > START_POSE_TOLERANCE:
         raise InvalidInput(f"the path starts {dp[0]:.3g} m / {dr[0]:.3g} rad away from fk(q_start) "
                            f"(limit {START_POSE_TOLERANCE:g} m / rad)")
@@ -481,7 +460,7 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
         q_mid = 0.5 * (Q[:-1] + Q[1:])
         u_mid = 0.5 * (u[:-1] + u[1:])
         ideal = cartesian_path.pose_at(u_mid)
-        dev_p, dev_r = pose_deviation(fk_batch(model, q_mid), ideal)
+        dev_p, dev_r = pose_errors(fk_batch(model, q_mid), ideal)
         bad = np.flatnonzero((dev_p > options.position_tolerance) | (dev_r > options.orientation_tolerance))
         if bad.size == 0:
             break

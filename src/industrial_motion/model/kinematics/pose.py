@@ -7,13 +7,10 @@ import math
 import numpy as np
 
 from industrial_motion.errors import InvalidInput
+from industrial_motion.model import rotations
 
 #: Largest deviation of R^T R from the identity accepted for a pose's rotation block.
 ROTATION_ORTHONORMALITY_TOLERANCE = 1e-6
-#: sin(theta) below which a rotation with cos(theta) < 0 is treated as theta ~ pi (axis from R + I).
-NEAR_PI_SINE = 1e-6
-#: sin(theta) below which theta / (2 sin theta) is replaced by its limit 1/2 (theta ~ 0).
-NEAR_ZERO_SINE = 1e-12
 
 
 def check_pose(a_M_b, name: str = "pose") -> np.ndarray:
@@ -83,15 +80,7 @@ def pose_error(a_M_b, a_M_target):
     a = np.asarray(a_M_b)
     b = np.asarray(a_M_target)
     dp = float(math.sqrt(float(((a[:3, 3] - b[:3, 3]) ** 2).sum())))
-    return dp, rotation_angle(a[:3, :3].T @ b[:3, :3])
-
-
-def rotation_angle(rot) -> float:
-    """Angle (rad) of a rotation matrix, accurate near 0 (atan2 of |axis·sin| and cos)."""
-    r = np.asarray(rot)
-    s = 0.5 * math.sqrt((r[2, 1] - r[1, 2]) ** 2 + (r[0, 2] - r[2, 0]) ** 2 + (r[1, 0] - r[0, 1]) ** 2)
-    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
-    return math.atan2(s, c)
+    return dp, rotations.relative_angle(a[:3, :3], b[:3, :3])
 
 
 def pose_errors(poses_a, poses_b):
@@ -99,31 +88,4 @@ def pose_errors(poses_a, poses_b):
     a = np.asarray(poses_a)
     b = np.asarray(poses_b)
     dp = np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1)
-    r = np.swapaxes(a[:, :3, :3], 1, 2) @ b[:, :3, :3]
-    s = 0.5 * np.sqrt((r[:, 2, 1] - r[:, 1, 2]) ** 2 + (r[:, 0, 2] - r[:, 2, 0]) ** 2 + (r[:, 1, 0] - r[:, 0, 1]) ** 2)
-    c = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
-    return dp, np.arctan2(s, c)
-
-
-def rotation_log(rot) -> np.ndarray:
-    """Rotation vector (3,) rad (axis * angle) of a rotation matrix, accurate for small angles.
-
-    Uses ``theta / (2 sin theta) * vee(R - R^T)`` with theta from atan2 (no acos round-off);
-    near theta = pi the axis comes from the symmetric part.
-    """
-    r = np.asarray(rot, dtype=float)
-    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s = 0.5 * math.sqrt(float(v @ v))
-    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
-    theta = math.atan2(s, c)
-    if s < NEAR_PI_SINE and c < 0:
-        # theta ~ pi: axis from R + I = 2 a a^T (largest column)
-        b = r + np.eye(3)
-        k = int(np.argmax(np.diag(b)))
-        axis = b[:, k] / math.sqrt(b[k, k])
-        axis /= np.linalg.norm(axis)
-        if axis @ v < 0:
-            axis = -axis
-        return axis * theta
-    factor = 0.5 if s < NEAR_ZERO_SINE else theta / (2.0 * s)
-    return factor * v
+    return dp, np.atleast_1d(rotations.relative_angle(a[:, :3, :3], b[:, :3, :3]))

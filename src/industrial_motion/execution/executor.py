@@ -33,7 +33,7 @@ Semantics (ros_control joint_trajectory_controller, control_msgs/FollowJointTraj
 """
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -41,11 +41,10 @@ from scipy.interpolate import CubicSpline as _ScipyCubicSpline
 
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
-from industrial_motion.spline import QuinticSegments
-from industrial_motion.trajectory import LIMIT_CHECK_RTOL
+from industrial_motion.model.limits import JointLimits
+from industrial_motion.timing.spline import QuinticSegments
+from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL
 
-#: Default namespace of the FollowJointTrajectory action (ros_control's ``<controller>/follow_joint_trajectory``).
-DEFAULT_ACTION_NS = "arm_controller/follow_joint_trajectory"
 #: s, shortest stop the stop-rate search tries (the fastest stop is limited by accelerations anyway).
 STOP_MIN_DURATION = 0.01
 #: Ratio between consecutive candidate rates of the rate search (geometric grid, dimensionless).
@@ -62,29 +61,6 @@ START_POINT_POSITION_TOLERANCE = 1e-3
 START_POINT_VELOCITY_TOLERANCE = 1e-2
 #: Cycles of generated setpoints kept behind the current cycle (for state queries), count.
 HISTORY_BEHIND_CYCLES = 2000
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    """Joint limits of the controlled joints (the robot model's), all (n,).
-
-    Attributes
-    ----------
-    lower, upper : rad
-    max_velocity : rad/s
-    max_acceleration : rad/s^2
-    """
-
-    lower: np.ndarray
-    upper: np.ndarray
-    max_velocity: np.ndarray
-    max_acceleration: np.ndarray
-
-    @staticmethod
-    def of_model(model):
-        """Limits of a :class:`industrial_motion.robot.RobotModel`."""
-        return JointLimits(np.asarray(model.lower, float), np.asarray(model.upper, float),
-                           np.asarray(model.max_velocity, float), np.asarray(model.max_acceleration, float))
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.kinematics import fk_batch
-from industrial_motion.kinematics.pose import pose_error
+from industrial_motion.model.kinematics import fk_batch
+from industrial_motion.model.kinematics.pose import pose_error
 
 #: m², floor of a polyline segment's squared length (a repeated vertex is a zero-length segment).
 MIN_SEGMENT_LENGTH2 = 1e-300

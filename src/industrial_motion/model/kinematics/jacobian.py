@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from industrial_motion.kinematics.fk import check_configurations, fk_tables, joint_axes, joint_axes_batch
+from industrial_motion.model.kinematics.fk import check_configurations, fk_tables, joint_axes, joint_axes_batch
 
 #: Smallest singular value of J (units mixed m/rad, dimensionless in practice) below which a
 #: configuration is called singular.

@@ -10,7 +10,7 @@ Two KDL solvers are wrapped:
   below ~1e-6 rad is met only by chance, after many random restarts;
 * ``"lma_polish"``: LMA to 1e-5, then Gauss-Newton steps on the numpy Jacobian with an exact
   rotation log map down to the requested tolerance — what
-  :func:`~industrial_motion.kinematics.ik.solve_ik` uses where no analytic solver applies.
+  :func:`~industrial_motion.model.kinematics.ik.solve_ik` uses where no analytic solver applies.
   KDL cannot itself converge below ~1e-6 rad: ``Rotation::GetRot`` (used by ``diff`` in both
   solvers) returns a zero rotation when the angle is below ``KDL::epsilon`` = 1e-6;
 * ``ChainIkSolverPos_LMA``: Levenberg-Marquardt (ignores joint limits; solutions are mapped by
@@ -34,10 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import InvalidInput, UnreachablePose
-from industrial_motion.kinematics.fk import fk, jnt_array
-from industrial_motion.kinematics.jacobian import jacobian
-from industrial_motion.kinematics.pose import check_pose, pose_error, rotation_log
-from industrial_motion.robot import kdl_frame
+from industrial_motion.model.kinematics.fk import fk, jnt_array
+from industrial_motion.model.kinematics.jacobian import jacobian
+from industrial_motion.model import rotations
+from industrial_motion.model.kinematics.pose import check_pose, pose_error
+from industrial_motion.model.robot import kdl_frame
 
 #: Default time budget of one IK call, s (TRAC-IK / MoveIt default is 5 ms).
 DEFAULT_TIMEOUT = 0.005
@@ -165,7 +166,7 @@ class KdlIk:
     def _polish(self, q, target):
         """Gauss-Newton on the tip error [p_t - p; R log(R^T R_t)] with the geometric Jacobian.
 
-        The rotation error is the exact log map (:func:`rotation_log`), which KDL's ``diff`` is not
+        The rotation error is the exact log map (:func:`industrial_motion.model.rotations.relative_rotvec`), which KDL's ``diff`` is not
         below 1e-6 rad; returns q as soon as it is within both tolerances (no step when it already is).
         """
         for _ in range(POLISH_ITERATIONS):
@@ -173,7 +174,7 @@ class KdlIk:
             dp, dr = pose_error(pose, target)
             if dp <= self.position_tolerance and dr <= self.orientation_tolerance:
                 return q
-            error = np.concatenate([target[:3, 3] - pose[:3, 3], pose[:3, :3] @ rotation_log(pose[:3, :3].T @ target[:3, :3])])
+            error = np.concatenate([target[:3, 3] - pose[:3, 3], pose[:3, :3] @ rotations.relative_rotvec(pose[:3, :3], target[:3, :3])])
             step, *_ = np.linalg.lstsq(jacobian(self.model, q), error, rcond=None)
             q = self._into_limits(q + step)
             if q is None:

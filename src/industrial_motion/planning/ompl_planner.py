@@ -1,4 +1,4 @@
-"""Joint-space (PTP) planning with OMPL around the obstacles of a :class:`~industrial_motion.collision.CollisionScene`.
+"""Joint-space (PTP) planning with OMPL around the obstacles of a :class:`~industrial_motion.planning.collision.CollisionScene`.
 
 The state space is the real vector space of the planning group with the joint limits as bounds; a state
 is valid when it is collision-free (ACM pairs excluded). Motions are checked by a batched motion validator
@@ -28,8 +28,8 @@ from ompl import base as ob, geometric as og, util as ou
 
 from industrial_motion.errors import (InCollision, InvalidInput, JointLimitViolation, MoveItErrorCode,
                                       PlanningFailed, UnreachablePose)
-from industrial_motion.kinematics import AnalyticIk, solve_ik
-from industrial_motion.robot import LIMIT_TOLERANCE
+from industrial_motion.model.kinematics import AnalyticIk, solve_ik
+from industrial_motion.model.limits import LIMIT_TOLERANCE
 
 DEFAULT_PLANNER = "RRTConnect"
 DEFAULT_TIME_LIMIT = 1.0  # s: planning time budget (MoveIt's default allowed_planning_time is 5 s)
@@ -140,7 +140,7 @@ class PlanningResult:
 def check_joint_limits(model, name, q, error):
     """Validate one configuration against the position limits; the clipped configuration (n,) rad.
 
-    Values beyond a limit by at most robot.LIMIT_TOLERANCE are accepted and clipped onto it
+    Values beyond a limit by at most limits.LIMIT_TOLERANCE are accepted and clipped onto it
     (:meth:`RobotModel.clip_to_limits`). Shared by the planner's start/goal checks and the
     trajectory generators' start-state check.
 

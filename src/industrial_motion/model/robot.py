@@ -25,16 +25,14 @@ import yaml
 from lxml import etree
 
 from industrial_motion.errors import InvalidInput, RobotModelError
+from industrial_motion.model import rotations
+from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits
 
 #: Directory of this package's repository (urdf/, config/ live there).
-PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
 #: This catkin package's name (package.xml): ``package://industrial_motion/...`` resolves to PACKAGE_ROOT.
 PACKAGE_NAME = "industrial_motion"
-
-#: rad (m for prismatic joints): joint values beyond a position limit by at most this are accepted
-#: and clipped onto it (start/goal checks, IK solutions along a path).
-LIMIT_TOLERANCE = 1e-9
 
 #: Robots shipped with the package: name -> (URDF, config) relative to PACKAGE_ROOT.
 ROBOTS = {
@@ -137,7 +135,7 @@ class ChainJoint:
 
 @dataclass(frozen=True, eq=False)
 class RobotModel:
-    """Immutable kinematic and limit description of a serial arm (see CONTRACTS.md).
+    """Immutable kinematic and limit description of a serial arm.
 
     Attributes
     ----------
@@ -145,9 +143,8 @@ class RobotModel:
     joint_names : tuple of str, the planning group's movable joints from base to tip (n).
     base_link, tip_link : str
     link_names : tuple of str, every link of the chain from base_link to tip_link (L).
-    lower, upper : (n,) arrays, rad (m for prismatic), position limits.
-    max_velocity : (n,) array, rad/s.
-    max_acceleration : (n,) array, rad/s^2.
+    limits : JointLimits, in the order of ``joint_names``; ``lower``, ``upper`` (rad, m for
+        prismatic), ``max_velocity`` (rad/s) and ``max_acceleration`` (rad/s^2) read from it.
     cartesian_limits : CartesianLimits
     servo_period : float, s.
     urdf_xml : str, the URDF text.
@@ -162,10 +159,7 @@ class RobotModel:
     base_link: str
     tip_link: str
     link_names: tuple
-    lower: np.ndarray
-    upper: np.ndarray
-    max_velocity: np.ndarray
-    max_acceleration: np.ndarray
+    limits: JointLimits
     cartesian_limits: CartesianLimits
     servo_period: float
     urdf_xml: str = field(repr=False)
@@ -174,6 +168,26 @@ class RobotModel:
     visual: Mapping = field(repr=False)
     collision: Mapping = field(repr=False)
     kdl_chain: object = field(repr=False)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(n,) lower position limits, rad."""
+        return self.limits.lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """(n,) upper position limits, rad."""
+        return self.limits.upper
+
+    @property
+    def max_velocity(self) -> np.ndarray:
+        """(n,) velocity limits, rad/s."""
+        return self.limits.max_velocity
+
+    @property
+    def max_acceleration(self) -> np.ndarray:
+        """(n,) acceleration limits, rad/s^2."""
+        return self.limits.max_acceleration
 
     @property
     def n_joints(self) -> int:
@@ -393,10 +407,7 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
         base_link=base_link,
         tip_link=tip_link,
         link_names=link_names,
-        lower=_frozen(lower),
-        upper=_frozen(upper),
-        max_velocity=_frozen(vmax),
-        max_acceleration=_frozen(amax),
+        limits=JointLimits(vmax, amax, lower, upper, joint_names),
         cartesian_limits=_cartesian_limits(config),
         servo_period=_servo_period(config),
         urdf_xml=urdf_xml,
@@ -448,23 +459,6 @@ def matrix_from_kdl_frame(frame) -> np.ndarray:
             out[i, k] = frame.M[i, k]
         out[i, 3] = frame.p[i]
     return out
-
-
-def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """(3, 3) rotation of URDF ``rpy`` (fixed-axis X, then Y, then Z: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-# ----------------------------------------------------------------------------------- internals
 
 
 def _frozen(a) -> np.ndarray:
@@ -632,7 +626,7 @@ def _origin_matrix(origin) -> np.ndarray:
     if origin is not None:
         xyz = origin.xyz if origin.xyz is not None else (0.0, 0.0, 0.0)
         rpy = origin.rpy if origin.rpy is not None else (0.0, 0.0, 0.0)
-        m[:3, :3] = rpy_matrix(*rpy)
+        m[:3, :3] = rotations.rpy_matrix(*rpy)
         m[:3, 3] = xyz
     return m
 

@@ -230,7 +230,7 @@ def check_limits(samples, max_velocity, max_acceleration, rtol=LIMIT_CHECK_RTOL)
     max_velocity : (n,) array, rad/s, > 0
     max_acceleration : (n,) array, rad/s^2, > 0
     rtol : float
-        Relative tolerance (default 1e-6, issue 4).
+        Relative tolerance (default 1e-6).
 
     Returns
     -------
@@ -295,3 +295,81 @@ def hold_outside(t, start_time, end_time, start_state: Optional[KinematicState],
             vel[mask] = state.velocity
             acc[mask] = state.acceleration
             jerk[mask] = 0.0
+
+
+class PathTrajectory:
+    """Continuous trajectory ``q(s(t))`` of a TOPP solution: ``s(t)`` piecewise constant acceleration
+    on the grid, ``q`` the C2 joint path.
+
+    .. math:: q̇ = q'(s) ṡ, \\quad q̈ = q'(s) s̈ + q''(s) ṡ^2, \\quad \\dddot q = q'''(s) ṡ^3 + 3 q''(s) ṡ s̈
+
+    (the jerk is the one inside grid intervals; the acceleration steps at grid points).
+    Holds the start state before ``start_time`` and the end state after ``end_time``.
+
+    Parameters
+    ----------
+    path : GeometricPath
+    solution : GridSolution
+    t0 : float, s — time of the first grid point
+    """
+
+    def __init__(self, path, solution, t0=0.0):
+        self.path = path
+        self.solution = solution
+        self.grid = solution.grid
+        self.times = solution.times + float(t0)
+        self.sd = np.sqrt(np.maximum(solution.x, 0.0))
+        self.u = np.append(solution.u, 0.0)  # u of the last point only used for holding
+        self.start_time = float(self.times[0])
+        self.end_time = float(self.times[-1])
+        self.start_state = self._grid_state(0, solution.u[0] if solution.u.size else 0.0)
+        self.end_state = self._grid_state(-1, solution.u[-1] if solution.u.size else 0.0)
+
+    def _grid_state(self, k, u):
+        """Joint state at grid point ``k`` from its exact ``(s, ṡ)`` and the path acceleration ``u``."""
+        s = self.grid[k:k + 1] if k >= 0 else self.grid[k:]
+        sd = self.sd[k]
+        d1 = self.path(s, 1)[0]
+        return KinematicState(self.path(s, 0)[0], d1 * sd, d1 * u + self.path(s, 2)[0] * sd * sd)
+
+    @property
+    def duration(self):
+        """``end_time - start_time``, s."""
+        return self.end_time - self.start_time
+
+    def path_state(self, t):
+        """Path parameter, speed and acceleration (s rad, ṡ rad/s, s̈ rad/s²) at times ``t`` ((M,))."""
+        t = np.clip(t, self.start_time, self.end_time)
+        n_int = self.grid.shape[0] - 1
+        idx = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(n_int - 1, 0))
+        tau = t - self.times[idx]
+        u = self.u[idx]
+        sd = np.maximum(self.sd[idx] + u * tau, 0.0)
+        s = np.clip(self.grid[idx] + self.sd[idx] * tau + 0.5 * u * tau * tau, self.grid[idx],
+                    self.grid[np.minimum(idx + 1, n_int)])
+        return s, sd, u
+
+    def _evaluate(self, t):
+        s, sd, u = self.path_state(t)
+        d1 = self.path(s, 1)
+        d2 = self.path(s, 2)
+        sdc = sd[:, None]
+        uc = u[:, None]
+        pos = self.path(s, 0)
+        vel = d1 * sdc
+        acc = d1 * uc + d2 * sdc * sdc
+        jerk = self.path(s, 3) * sdc ** 3 + 3.0 * d2 * sdc * uc
+        return [pos, vel, acc, jerk]
+
+    def sample(self, t):
+        """Sample at times ``t`` (float or (M,) array, s) -> TrajectorySamples (rad, rad/s, rad/s², rad/s³)."""
+        t = sample_times(t)
+        arrays = self._evaluate(t)
+        hold_outside(t, self.start_time, self.end_time, self.start_state, self.end_state, arrays)
+        at_end = t >= self.end_time
+        if np.any(at_end):
+            arrays[0][at_end] = self.end_state.position
+            arrays[1][at_end] = self.end_state.velocity
+            arrays[2][at_end] = self.end_state.acceleration
+            arrays[3][at_end] = 0.0
+        return stack_samples(t, *arrays)

@@ -9,7 +9,7 @@ type; no ROS here (``industrial_motion.ros.planner`` turns PlanMotion requests i
 * PTP: OMPL (RRTConnect by default) in joint space with FCL collision checks, the vertices
   densified, then time-optimal timing within the joint limits (a synchronised joint motion when
   the straight segment is free).
-* LIN: paper Eq. 1-3 (Eq. 2 corrected per ERRATA) line waypoints, IK along the path with branch
+* LIN: paper Eq. 1-3 (Eq. 2 corrected, see docs/paper.md) line waypoints, IK along the path with branch
   continuity and deviation checks (``path.joint_path``), timing within joint and Cartesian limits
   with the commanded TCP speed.
 * CIRC: paper Eq. 4-7 (Eq. 6 corrected, Eq. 7 evaluated directly) arc through an interim point
@@ -23,14 +23,15 @@ from typing import Optional
 
 import numpy as np
 
-from industrial_motion.cartesian import arc_waypoints, line_waypoints
+from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
 from industrial_motion.errors import InvalidInput, MoveItErrorCode
-from industrial_motion.kinematics import fk, fk_batch
-from industrial_motion.ompl_planner import DEFAULT_PLANNER, OmplPlanner, StartOutOfLimits, check_joint_limits
-from industrial_motion.path import joint_path
-from industrial_motion.spline import validate_scaling
-from industrial_motion.timing import CartesianConstraint, time_parameterize
-from industrial_motion.trajectory import JointTrajectory, sample_at_period
+from industrial_motion.model.kinematics import fk, fk_batch
+from industrial_motion.planning.ompl_planner import DEFAULT_PLANNER, OmplPlanner, StartOutOfLimits, check_joint_limits
+from industrial_motion.planning.joint_path import joint_path
+from industrial_motion.timing.spline import validate_scaling
+from industrial_motion.timing.constraints import CartesianConstraint
+from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.trajectory import JointTrajectory, sample_at_period
 
 
 #: rad, a joint goal this close to the start on every joint is already reached.

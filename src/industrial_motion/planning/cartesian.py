@@ -1,15 +1,15 @@
-"""Coarse interpolation of Cartesian LIN and CIRC paths (paper §III.A-B, Eq. 1-7, corrected per ERRATA).
+"""Coarse interpolation of Cartesian LIN and CIRC paths (paper §III.A-B, Eq. 1-7, corrected, see docs/paper.md).
 
 A path is a curve for the tool centre point (a :class:`LineSegment` or a :class:`CircularArc`) plus an
 orientation interpolated by slerp from the start to the goal orientation, both driven by one path
 parameter ``u`` in [0, 1]. Position and orientation are synchronised: at ``u`` the TCP has covered the
 fraction ``u`` of the arc length *and* of the rotation angle, so both arrive together (like Pilz's
 LIN/CIRC generators). Waypoints are evaluated directly at ``u_i = i / N`` (for the arc: at the
-central angle ``i Δθ``), never by a recurrence, so no rounding error accumulates (ERRATA, Eq. 7).
+central angle ``i Δθ``), never by a recurrence, so no rounding error accumulates (docs/paper.md, Eq. 7).
 
 All poses are homogeneous (4, 4) arrays ``base_M_tip`` in the base frame, lengths in m, angles in rad.
 The continuous curve stays available on the returned :class:`CartesianPath` (``pose_at(u)``), which is
-what ``industrial_motion.path`` uses to insert exact intermediate waypoints when it refines the joint
+what ``industrial_motion.planning.joint_path`` uses to insert exact intermediate waypoints when it refines the joint
 path.
 """
 from dataclasses import dataclass, field
@@ -104,7 +104,7 @@ def segment_count(extent, step):
     """Number of segments N for an extent covered in steps of at most ``step`` (paper Eq. 2 and 6, corrected).
 
     Printed: ``N = Ent(L / (ΔL + 1))`` (Eq. 2) and ``N = Ent((θ1 + θ2) / (Δθ + 1))`` (Eq. 6).
-    Corrected per ERRATA: ``N = Ent(L / ΔL) + 1`` and ``N = Ent((θ1 + θ2) / Δθ) + 1``, so the realised
+    Corrected (docs/paper.md): ``N = Ent(L / ΔL) + 1`` and ``N = Ent((θ1 + θ2) / Δθ) + 1``, so the realised
     step ``L / N`` never exceeds ΔL; the path then has N + 1 points, i = 0..N, both ends included.
 
     Parameters
@@ -120,13 +120,6 @@ def segment_count(extent, step):
         N >= 1.
     """
     return int(np.floor(extent / step)) + 1
-
-
-def rotation_angle(base_R_a, base_R_b):
-    """Angle in rad of the rotation taking orientation ``a`` to ``b`` (geodesic distance on SO(3)), in [0, π]."""
-    rel = np.asarray(base_R_a).T @ np.asarray(base_R_b)
-    sin = 0.5 * np.linalg.norm([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
-    return float(np.arctan2(sin, (np.trace(rel) - 1.0) / 2.0))  # atan2: accurate near 0, unlike arccos
 
 
 # ----------------------------------------------------------------------------------------------
@@ -203,7 +196,7 @@ class CircularArc:
     .. math:: P(φ) = T \\, [R \\cos φ, \\; 0, \\; R \\sin φ, \\; 1]^T
 
     which is Eq. 7 evaluated at φ = iΔθ directly instead of by the recurrence
-    ``x_{i+1} = x_i cos Δθ − z_i sin Δθ, z_{i+1} = z_i cos Δθ + x_i sin Δθ`` (ERRATA: no drift).
+    ``x_{i+1} = x_i cos Δθ − z_i sin Δθ, z_{i+1} = z_i cos Δθ + x_i sin Δθ`` (docs/paper.md: no drift).
 
     Attributes
     ----------
@@ -443,7 +436,7 @@ def _build(kind, curve, slerp, n_segments):
 
 def line_waypoints(base_M_start, base_M_goal, max_step=None, *, velocity=None, period=None,
                    max_angle_step=DEFAULT_MAX_ANGLE_STEP):
-    """Waypoints of a LIN from ``base_M_start`` to ``base_M_goal`` (paper Eq. 1-3, Eq. 2 corrected per ERRATA).
+    """Waypoints of a LIN from ``base_M_start`` to ``base_M_goal`` (paper Eq. 1-3, Eq. 2 corrected, see docs/paper.md).
 
     L = |Pe − P0| (Eq. 1). The step is ΔL = ``max_step``, or ΔL = v·Δt from ``velocity`` and ``period``
     (the smaller if both are given). The segment count is the larger of the corrected Eq. 2
@@ -505,7 +498,7 @@ def line_waypoints(base_M_start, base_M_goal, max_step=None, *, velocity=None, p
 
 def arc_waypoints(base_M_start, base_M_goal=None, max_step=None, *, interim=None, centre=None, axis=None,
                   angle=None, velocity=None, period=None, max_angle_step=DEFAULT_MAX_ANGLE_STEP):
-    """Waypoints of a CIRC (paper Eq. 4-7, Eq. 6 corrected per ERRATA, Eq. 7 evaluated directly).
+    """Waypoints of a CIRC (paper Eq. 4-7, Eq. 6 corrected, see docs/paper.md, Eq. 7 evaluated directly).
 
     Modes (exactly one of ``interim`` / ``centre``):
 

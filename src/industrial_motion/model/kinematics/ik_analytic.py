@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import UnreachablePose
-from industrial_motion.kinematics.fk import fk, joint_axes_batch
-from industrial_motion.kinematics.pose import check_pose, check_poses
+from industrial_motion.model.kinematics.fk import fk, joint_axes_batch
+from industrial_motion.model.kinematics.pose import check_pose, check_poses
 
 #: Geometric tests of the structure (axes perpendicular / parallel / intersecting), m or sine.
 STRUCTURE_TOLERANCE = 1e-9

@@ -1,6 +1,6 @@
 """Kinematics of a RobotModel: FK (KDL + batched numpy), Jacobian, IK (analytic / KDL).
 
-Contract API (CONTRACTS.md)::
+API::
 
     fk(model, q) -> (4, 4)            fk_batch(model, Q (N, n)) -> (N, 4, 4)
     link_poses(model, q) -> (L, 4, 4) link_poses_batch(model, Q) -> (N, L, 4, 4)
@@ -8,11 +8,11 @@ Contract API (CONTRACTS.md)::
     solve_ik(model, base_M_tip, seed) -> (n,)   raises UnreachablePose
 """
 
-from industrial_motion.kinematics.fk import fk, fk_batch, fk_kdl, link_poses, link_poses_batch
-from industrial_motion.kinematics.ik import ik_solver_for, solve_ik, solve_ik_batch
-from industrial_motion.kinematics.ik_analytic import AnalyticIk, IkSolutions
-from industrial_motion.kinematics.ik_kdl import KdlIk, KdlIkResult
-from industrial_motion.kinematics.jacobian import (
+from industrial_motion.model.kinematics.fk import fk, fk_batch, fk_kdl, link_poses, link_poses_batch
+from industrial_motion.model.kinematics.ik import ik_solver_for, solve_ik, solve_ik_batch
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, IkSolutions
+from industrial_motion.model.kinematics.ik_kdl import KdlIk, KdlIkResult
+from industrial_motion.model.kinematics.jacobian import (
     SingularityReport,
     jacobian,
     jacobian_batch,

@@ -478,7 +478,7 @@ def fk_kdl(model, q) -> np.ndarray:
     """Tip pose (4, 4) by KDL's ChainFkSolverPos_recursive (the reference for :func:`fk_batch`)."""
     import PyKDL
 
-    from industrial_motion.robot import matrix_from_kdl_frame
+    from industrial_motion.model.robot import matrix_from_kdl_frame
 
     q = model.check_configuration(q)
     frame = PyKDL.Frame()
@@ -490,7 +490,7 @@ def link_poses_kdl(model, q) -> np.ndarray:
     """Poses (L, 4, 4) of ``model.link_names`` by KDL (segment k ends in link k + 1)."""
     import PyKDL
 
-    from industrial_motion.robot import matrix_from_kdl_frame
+    from industrial_motion.model.robot import matrix_from_kdl_frame
 
     q = model.check_configuration(q)
     solver = _kdl_solvers(model)[1]

@@ -3,7 +3,7 @@ timed waypoints (joint_trajectory_controller semantics), a global quintic spline
 cubic and linear interpolations the paper compares them with (paper §III.D, Eq. 8-11).
 
 Every class here is a continuous trajectory with the interface documented in
-:mod:`industrial_motion.trajectory`: ``start_time``, ``end_time``, ``sample(t)``, holding the
+:mod:`industrial_motion.timing.trajectory`: ``start_time``, ``end_time``, ``sample(t)``, holding the
 start state before ``start_time`` and the end state after ``end_time``. Sampling is vectorised:
 one call evaluates position, velocity, acceleration and jerk for every requested time.
 """
@@ -13,10 +13,10 @@ import numpy as np
 import scipy.interpolate
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.trajectory import (KinematicState, as_finite_array, as_positive_limits,
+from industrial_motion.timing.trajectory import (KinematicState, as_finite_array, as_positive_limits,
                                           hold_outside, sample_times, stack_samples)
 
-#: Peak velocity of the rest-to-rest quintic as a multiple of Δ/T (paper Eq. 11, corrected per ERRATA).
+#: Peak velocity of the rest-to-rest quintic as a multiple of Δ/T (paper Eq. 11, corrected, see docs/paper.md).
 QUINTIC_PEAK_VELOCITY = 15.0 / 8.0
 #: Peak |acceleration| of the rest-to-rest quintic as a multiple of Δ/T² (at τ = 1/2 ± √3/6).
 QUINTIC_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
@@ -210,7 +210,7 @@ class QuinticSegment(PiecewisePolynomial):
 
 
 def ptp_quintic_duration(delta, max_velocity, max_acceleration):
-    """Smallest common duration of rest-to-rest quintics (paper Eq. 11, corrected per ERRATA).
+    """Smallest common duration of rest-to-rest quintics (paper Eq. 11, corrected, see docs/paper.md).
 
     .. math:: T = \\max_j \\max\\left(\\frac{15 |Δ_j|}{8 v_j}, \\sqrt{\\frac{10 |Δ_j|}{\\sqrt{3} a_j}}\\right)
 
@@ -235,12 +235,12 @@ def ptp_quintic_duration(delta, max_velocity, max_acceleration):
 
 def ptp_quintic(start, goal, max_velocity, max_acceleration, velocity_scaling=1.0,
                 acceleration_scaling=1.0, t0=0.0):
-    """Rest-to-rest PTP motion: the quintic of paper Eq. 11 (corrected per ERRATA) for every joint,
+    """Rest-to-rest PTP motion: the quintic of paper Eq. 11 (corrected, see docs/paper.md) for every joint,
 
     .. math:: θ(t) = θ_0 + 10 Δ τ^3 - 15 Δ τ^4 + 6 Δ τ^5, \\quad τ = (t - t_0)/T, \\ Δ = θ_f - θ_0
 
     with one common duration ``T`` (:func:`ptp_quintic_duration`) under the scaled limits. The paper
-    prints the t⁴ coefficient as ``15(θ0 − θf)/tf³``; ERRATA corrects it to ``−15(θf − θ0)/tf⁴`` (the
+    prints the t⁴ coefficient as ``15(θ0 − θf)/tf³``; docs/paper.md corrects it to ``−15(θf − θ0)/tf⁴`` (the
     form above), which makes velocity and acceleration zero at both ends.
 
     Parameters
@@ -287,7 +287,7 @@ class QuinticSegments(PiecewisePolynomial):
 
     @classmethod
     def from_waypoints(cls, traj):
-        """Build from a :class:`~industrial_motion.trajectory.JointTrajectory` with K >= 1 points.
+        """Build from a :class:`~industrial_motion.timing.trajectory.JointTrajectory` with K >= 1 points.
 
         With K = 1 the result holds that point (zero duration)."""
         return cls.from_arrays(*_waypoint_arrays(traj))
@@ -334,7 +334,7 @@ class QuinticSpline(PiecewisePolynomial):
 
     @classmethod
     def from_waypoints(cls, traj):
-        """Build from a :class:`~industrial_motion.trajectory.JointTrajectory` with K >= 2 points."""
+        """Build from a :class:`~industrial_motion.timing.trajectory.JointTrajectory` with K >= 2 points."""
         t, p, v, a = _waypoint_arrays(traj)
         if t.shape[0] < 2:
             raise InvalidInput(f"a quintic spline needs at least 2 waypoints, got {t.shape[0]}")
@@ -349,7 +349,7 @@ class CubicSpline(PiecewisePolynomial):
 
     @classmethod
     def from_waypoints(cls, traj):
-        """Build from a :class:`~industrial_motion.trajectory.JointTrajectory` with K >= 2 points."""
+        """Build from a :class:`~industrial_motion.timing.trajectory.JointTrajectory` with K >= 2 points."""
         t, p, v, _ = _waypoint_arrays(traj)
         if t.shape[0] < 2:
             raise InvalidInput(f"a cubic spline needs at least 2 waypoints, got {t.shape[0]}")
@@ -363,7 +363,7 @@ class LinearInterpolation(PiecewisePolynomial):
 
     @classmethod
     def from_waypoints(cls, traj):
-        """Build from a :class:`~industrial_motion.trajectory.JointTrajectory` with K >= 2 points."""
+        """Build from a :class:`~industrial_motion.timing.trajectory.JointTrajectory` with K >= 2 points."""
         t, p, _, _ = _waypoint_arrays(traj)
         if t.shape[0] < 2:
             raise InvalidInput(f"linear interpolation needs at least 2 waypoints, got {t.shape[0]}")

@@ -26,14 +26,12 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from industrial_motion.errors import InvalidInput, RobotModelError
-from industrial_motion.kinematics import link_poses_batch
-from industrial_motion.robot import PACKAGE_ROOT, resolve_mesh_path
+from industrial_motion.model.kinematics import link_poses_batch
+from industrial_motion.model.robot import resolve_mesh_path
+from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, default_acm_path
 
 DEFAULT_MOTION_RESOLUTION = 0.01  # rad: largest joint step between two checked states of a motion (max norm)
-ALWAYS_IN_COLLISION_FRACTION = 0.95  # MoveIt Setup Assistant: colliding in >= 95 % of the samples = "Always"
-DEFAULT_ACM_SAMPLES = 10_000  # random configurations sampled by generate_allowed_collision_matrix
 SHAPES = ("box", "cylinder", "sphere")
-ACM_REASONS = ("Adjacent", "Default", "Always", "Never", "User")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -196,72 +194,6 @@ def robot_collision_shapes(model, urdf_dir=None):
             else:
                 raise RobotModelError(f"link '{link}' collision geometry '{shape.kind}' is not supported")
     return shapes, geometry_links
-
-
-# ----------------------------------------------------------------------------------------------
-# allowed-collision matrix
-
-
-@dataclass(frozen=True)
-class DisabledPair:
-    """One SRDF ``<disable_collisions link1= link2= reason=/>`` entry."""
-
-    link1: str
-    link2: str
-    reason: str
-
-
-class AllowedCollisionMatrix:
-    """Pairs of bodies whose collisions are not checked (SRDF ``disable_collisions`` semantics).
-
-    Names are robot links or obstacle names; a pair is unordered.
-    """
-
-    def __init__(self, disabled=()):
-        self._reasons = {}
-        for pair in disabled:
-            self.disable(pair.link1, pair.link2, pair.reason)
-
-    def disable(self, a, b, reason="User"):
-        """Stop checking the pair (a, b); ``reason`` is one of :data:`ACM_REASONS`."""
-        if reason not in ACM_REASONS:
-            raise InvalidInput(f"ACM reason '{reason}' for ({a}, {b}) is not one of {ACM_REASONS}")
-        self._reasons[frozenset((a, b))] = reason
-
-    def enable(self, a, b):
-        """Check the pair (a, b) again (no effect if it was checked)."""
-        self._reasons.pop(frozenset((a, b)), None)
-
-    def allowed(self, a, b):
-        """True when the collision of ``a`` and ``b`` is not checked."""
-        return frozenset((a, b)) in self._reasons
-
-    def reason(self, a, b):
-        """Why the pair (a, b) is not checked (one of :data:`ACM_REASONS`), or None if it is checked."""
-        return self._reasons.get(frozenset((a, b)))
-
-    @property
-    def pairs(self):
-        """Sorted list of DisabledPair."""
-        out = [DisabledPair(*sorted(k), r) for k, r in self._reasons.items()]
-        return sorted(out, key=lambda p: (p.link1, p.link2))
-
-    @classmethod
-    def load(cls, path):
-        """Read a collision_matrix yaml (``disable_collisions: [{link1, link2, reason}, ...]``)."""
-        with open(path) as stream:
-            doc = yaml.safe_load(stream) or {}
-        try:
-            return cls(DisabledPair(str(e["link1"]), str(e["link2"]), str(e.get("reason", "User")))
-                       for e in doc.get("disable_collisions", []))
-        except KeyError as missing:
-            raise InvalidInput(f"{path}: a disable_collisions entry lacks {missing}") from None
-
-    def to_yaml(self, header=None):
-        """YAML text with a ``disable_collisions`` list, as SRDF lists ``<disable_collisions/>``."""
-        doc = dict(header or {})
-        doc["disable_collisions"] = [{"link1": p.link1, "link2": p.link2, "reason": p.reason} for p in self.pairs]
-        return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -651,22 +583,6 @@ class CollisionScene:
         return None if hit is None else hit.segment
 
 
-# ----------------------------------------------------------------------------------------------
-# configuration files and ACM generation
-
-
-def config_dir():
-    """This package's config/ directory (robot, scene and collision-matrix files)."""
-    return os.path.join(PACKAGE_ROOT, "config")
-
-
-def default_acm_path(robot_name):
-    """config/collision_matrix.yaml for the IRB 120 (default robot), config/collision_matrix_<name>.yaml else."""
-    default = robot_name in ("irb120", "abb_irb120")  # robot_paths() key or RobotModel.name of the IRB 120
-    name = "collision_matrix.yaml" if default else f"collision_matrix_{robot_name}.yaml"
-    return os.path.join(config_dir(), name)
-
-
 def load_scene_yaml(path):
     """Parse a scene yaml -> {"obstacles": [Obstacle], "motion_check_resolution": float or None, "raw": dict}."""
     with open(path) as stream:
@@ -695,69 +611,3 @@ def adjacent_link_pairs(model, shapes=None):
                 pairs.append((parent, link))
                 break
     return pairs
-
-
-@dataclass(frozen=True)
-class AcmGeneration:
-    """What :func:`generate_allowed_collision_matrix` found: the ACM and the collision count of every pair."""
-
-    acm: AllowedCollisionMatrix
-    samples: int
-    seed: int
-    collision_counts: dict  # frozenset(link pair) -> number of colliding samples
-
-
-def generate_allowed_collision_matrix(model, samples=DEFAULT_ACM_SAMPLES, seed=0,
-                                      always_fraction=ALWAYS_IN_COLLISION_FRACTION, default_q=None):
-    """Allowed-collision matrix found by sampling, as the MoveIt Setup Assistant computes it.
-
-    1. "Adjacent": links joined by a joint (:func:`adjacent_link_pairs`).
-    2. "Default": pairs colliding at the default configuration (zeros clipped to the limits, or ``default_q``).
-    3. "Always": pairs colliding in at least ``always_fraction`` of ``samples`` uniform random configurations
-       within the joint limits.
-    4. "Never": pairs colliding in none of them.
-    Pairs that collide sometimes stay checked.
-
-    Parameters
-    ----------
-    samples : int
-        Random configurations, >= 10,000 recommended (MoveIt's default density is 10,000).
-    seed : int
-        Seed of the numpy generator (the result is reproducible).
-    """
-    if samples < 1:
-        raise InvalidInput(f"samples must be >= 1, got {samples}")
-    scene = CollisionScene(model, acm=AllowedCollisionMatrix())
-    names = [s.name for s in scene.robot_shapes]
-    links = sorted(set(names), key=list(model.link_names).index)
-    acm = AllowedCollisionMatrix()
-    for a, b in adjacent_link_pairs(model, scene.robot_shapes):
-        acm.disable(a, b, "Adjacent")
-
-    def colliding_link_pairs(q):
-        return {frozenset((c.body1, c.body2)) for c in scene.contacts(q)}
-
-    q0 = np.clip(np.zeros(len(model.joint_names)), model.lower, model.upper) if default_q is None else default_q
-    for pair in colliding_link_pairs(q0):
-        if not acm.allowed(*pair):
-            acm.disable(*sorted(pair), "Default")
-    rng = np.random.default_rng(seed)
-    Q = rng.uniform(model.lower, model.upper, size=(samples, len(model.joint_names)))
-    counts = {frozenset((a, b)): 0 for i, a in enumerate(links) for b in links[i + 1:]}
-    for q_chunk in np.array_split(Q, max(1, samples // 500)):
-        link_poses = link_poses_batch(model, q_chunk)
-        m_self, _ = scene._candidates(link_poses)
-        for k in np.flatnonzero(m_self.any(axis=1)):
-            poses = link_poses[k, scene._shape_link] @ scene._shape_offset
-            found = {frozenset((c.body1, c.body2)) for c in scene._contacts(poses, m_self[k],
-                                                                             np.zeros(0, bool), False)}
-            for pair in found:
-                counts[pair] += 1
-    for pair, count in counts.items():
-        if acm.allowed(*pair):
-            continue
-        if count >= always_fraction * samples:
-            acm.disable(*sorted(pair), "Always")
-        elif count == 0:
-            acm.disable(*sorted(pair), "Never")
-    return AcmGeneration(acm, samples, seed, counts)

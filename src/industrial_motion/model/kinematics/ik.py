@@ -3,7 +3,7 @@
 :func:`solve_ik` returns the analytic solution nearest to the seed for ortho-parallel arms with a
 spherical wrist (exact, every branch considered) and otherwise runs KDL's ``ChainIkSolverPos_LMA`` to 1e-5, polished by
 Gauss-Newton steps to 1e-10 (KDL stops resolving rotation errors below 1e-6 rad), from the seed, then from seeded random restarts,
-within a time budget (:mod:`industrial_motion.kinematics.ik_kdl`).
+within a time budget (:mod:`industrial_motion.model.kinematics.ik_kdl`).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import threading
 import numpy as np
 
 from industrial_motion.errors import UnreachablePose
-from industrial_motion.kinematics.fk import per_thread_model_cache
-from industrial_motion.kinematics.ik_analytic import AnalyticIk
-from industrial_motion.kinematics.ik_kdl import KdlIk
+from industrial_motion.model.kinematics.fk import per_thread_model_cache
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
+from industrial_motion.model.kinematics.ik_kdl import KdlIk
 
 #: Time budget of the KDL fallback of :func:`solve_ik`, s.  Seeds from a neighbouring waypoint
 #: converge in the first attempt; the budget only matters for far or unreachable targets.

@@ -1,0 +1,1 @@
+"""execution stage of industrial_motion (see docs/architecture.md)."""

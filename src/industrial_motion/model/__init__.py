@@ -1,0 +1,1 @@
+"""model stage of industrial_motion (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""planning stage of industrial_motion (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""timing stage of industrial_motion (see docs/architecture.md)."""
