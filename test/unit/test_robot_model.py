@@ -252,6 +252,21 @@ def test_missing_acceleration_limit_is_rejected():
         load_robot_from_xml(xml, dict(config, joint_limits=limits))
 
 
+def test_jerk_limits_are_read_and_a_missing_one_is_rejected():
+    xml, config = _texts("irb120")
+    model = load_robot_from_xml(xml, config)
+    np.testing.assert_allclose(model.max_jerk, model.max_acceleration / 0.04, rtol=1e-3)  # config/robot.yaml's rule
+    assert model.cartesian_limits.max_trans_jerk == 700.0
+    limits = {k: dict(v) for k, v in config["joint_limits"].items()}
+    del limits["joint_5"]["max_jerk"]
+    with pytest.raises(InvalidRobotConfig, match="joint_5.*max_jerk"):
+        load_robot_from_xml(xml, dict(config, joint_limits=limits))
+    limits = {k: dict(v) for k, v in config["joint_limits"].items()}
+    limits["joint_2"]["max_jerk"] = 0.0
+    with pytest.raises(InvalidRobotConfig, match="joint_2.max_jerk = 0.0"):
+        load_robot_from_xml(xml, dict(config, joint_limits=limits))
+
+
 def test_positive_pilz_deceleration_is_rejected():
     xml, config = _texts("irb120")
     cart = dict(config["cartesian_limits"], max_trans_dec=5.0)

@@ -36,6 +36,7 @@ class JointLimits:
     max_acceleration : (n,) array, rad/s², > 0
     lower, upper : (n,) array, rad, optional (default -inf / +inf: no position limit)
     joint_names : sequence of str, optional (default ``joint_1 .. joint_n``)
+    max_jerk : (n,) array, rad/s³, > 0, optional (default +inf: no jerk limit)
 
     Raises
     ------
@@ -49,6 +50,7 @@ class JointLimits:
     lower: Optional[np.ndarray] = None
     upper: Optional[np.ndarray] = None
     joint_names: Tuple[str, ...] = field(default=())
+    max_jerk: Optional[np.ndarray] = None
 
     def __post_init__(self):
         n = np.asarray(self.max_velocity).reshape(-1).shape[0]
@@ -57,13 +59,13 @@ class JointLimits:
             raise InvalidInput(f"JointLimits.joint_names has {len(names)} names for {n} joints")
         object.__setattr__(self, "joint_names", names)
         for name, default in (("max_velocity", None), ("max_acceleration", None), ("lower", -np.inf),
-                              ("upper", np.inf)):
+                              ("upper", np.inf), ("max_jerk", np.inf)):
             value = getattr(self, name)
             if default is None and value is None:
                 raise InvalidInput(f"JointLimits.{name} is required")
             arr = _vector(name, value, n, default)
-            if default is None:
-                bad = ~np.isfinite(arr) | (arr <= 0.0)
+            if default is None or name == "max_jerk":
+                bad = (~np.isfinite(arr) & (default is None)) | np.isnan(arr) | (arr <= 0.0)
                 if np.any(bad):
                     j = int(np.argmax(bad))
                     raise InvalidInput(f"{name}[{j}] = {arr[j]} must be > 0 and finite ({names[j]})")
@@ -94,12 +96,15 @@ class JointLimits:
             raise InvalidInput(f"joints {missing} are not among the limited joints {list(self.joint_names)}")
         index = [self.joint_names.index(j) for j in joint_names]
         return JointLimits(self.max_velocity[index], self.max_acceleration[index], self.lower[index],
-                           self.upper[index], tuple(joint_names))
+                           self.upper[index], tuple(joint_names), self.max_jerk[index])
 
-    def scaled(self, velocity_scaling: float, acceleration_scaling: float) -> "JointLimits":
-        """Velocity and acceleration limits multiplied by the given factors (MoveIt / Pilz scaling)."""
+    def scaled(self, velocity_scaling: float, acceleration_scaling: float,
+               jerk_scaling: Optional[float] = None) -> "JointLimits":
+        """Velocity, acceleration and jerk limits multiplied by the given factors (MoveIt / Pilz scaling;
+        the jerk limit scales with ``acceleration_scaling`` unless ``jerk_scaling`` is given)."""
+        js = acceleration_scaling if jerk_scaling is None else jerk_scaling
         return JointLimits(self.max_velocity * velocity_scaling, self.max_acceleration * acceleration_scaling,
-                           self.lower, self.upper, self.joint_names)
+                           self.lower, self.upper, self.joint_names, self.max_jerk * js)
 
     def position_violation(self, q, tolerance: float = LIMIT_TOLERANCE):
         """First joint of ``q`` ((n,) rad) outside [lower - tol, upper + tol], or None.

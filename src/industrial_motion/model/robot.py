@@ -81,12 +81,14 @@ class CartesianLimits:
     max_trans_acc : float, m/s^2
     max_trans_dec : float, m/s^2, magnitude (> 0; Pilz's YAML writes it negative)
     max_rot_vel : float, rad/s
+    max_trans_jerk : float, m/s^3 (not in Pilz's file: this project's jerk-limited timing; default inf)
     """
 
     max_trans_vel: float
     max_trans_acc: float
     max_trans_dec: float
     max_rot_vel: float
+    max_trans_jerk: float = math.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +190,11 @@ class RobotModel:
     def max_acceleration(self) -> np.ndarray:
         """(n,) acceleration limits, rad/s^2."""
         return self.limits.max_acceleration
+
+    @property
+    def max_jerk(self) -> np.ndarray:
+        """(n,) jerk limits, rad/s^3."""
+        return self.limits.max_jerk
 
     @property
     def n_joints(self) -> int:
@@ -374,7 +381,7 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
         raise NonSerialRobot(f"chain {base_link!r} -> {tip_link!r} has no movable joint")
     joint_names = tuple(j.name for j in movable)
     limits = _require(config, "joint_limits", dict)
-    lower, upper, vmax, amax = _joint_limits(movable, limits)
+    lower, upper, vmax, amax, jmax = _joint_limits(movable, limits)
 
     chain_joints = []
     index = 0
@@ -407,7 +414,7 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
         base_link=base_link,
         tip_link=tip_link,
         link_names=link_names,
-        limits=JointLimits(vmax, amax, lower, upper, joint_names),
+        limits=JointLimits(vmax, amax, lower, upper, joint_names, jmax),
         cartesian_limits=_cartesian_limits(config),
         servo_period=_servo_period(config),
         urdf_xml=urdf_xml,
@@ -568,7 +575,7 @@ def _positive(value, what):
 
 def _joint_limits(movable, limits):
     n = len(movable)
-    lower, upper, vmax, amax = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    lower, upper, vmax, amax, jmax = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for i, j in enumerate(movable):
         entry = limits.get(j.name)
         if not isinstance(entry, dict):
@@ -596,12 +603,16 @@ def _joint_limits(movable, limits):
         if entry.get("has_acceleration_limits", True) is False or "max_acceleration" not in entry:
             raise InvalidRobotConfig(f"joint_limits.{j.name} needs has_acceleration_limits: true and max_acceleration")
         amax[i] = _positive(entry["max_acceleration"], f"joint_limits.{j.name}.max_acceleration")
-    return lower, upper, vmax, amax
+        if entry.get("has_jerk_limits", True) is False or "max_jerk" not in entry:
+            raise InvalidRobotConfig(f"joint_limits.{j.name} needs has_jerk_limits: true and max_jerk "
+                                     "(the timing is jerk-limited)")
+        jmax[i] = _positive(entry["max_jerk"], f"joint_limits.{j.name}.max_jerk")
+    return lower, upper, vmax, amax, jmax
 
 
 def _cartesian_limits(config):
     c = _require(config, "cartesian_limits", dict)
-    for key in ("max_trans_vel", "max_trans_acc", "max_trans_dec", "max_rot_vel"):
+    for key in ("max_trans_vel", "max_trans_acc", "max_trans_dec", "max_rot_vel", "max_trans_jerk"):
         if key not in c:
             raise InvalidRobotConfig(f"robot config has no field cartesian_limits.{key}")
     dec = c["max_trans_dec"]
@@ -612,6 +623,7 @@ def _cartesian_limits(config):
         max_trans_acc=_positive(c["max_trans_acc"], "cartesian_limits.max_trans_acc"),
         max_trans_dec=float(-dec),
         max_rot_vel=_positive(c["max_rot_vel"], "cartesian_limits.max_rot_vel"),
+        max_trans_jerk=_positive(c["max_trans_jerk"], "cartesian_limits.max_trans_jerk"),
     )
 
 
