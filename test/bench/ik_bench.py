@@ -77,11 +77,11 @@ def bench_robot(name, n_poses):
             if result.q is not None:
                 q[k] = result.q
         rows.append(_row(name, label, _solved(model, q, poses), times, cpu))
-    if not AnalyticIk.supports(model):
+    if not model.derived.analytic_ik is not None:
         for label in ("analytic single call", "analytic batched"):
             rows.append((name, label, "n/a", "n/a (no spherical wrist)", "", "", ""))
         return rows
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = np.full(q_true.shape, np.nan)
     times, cpu = [], []
     for k in range(n_poses):

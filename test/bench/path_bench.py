@@ -24,7 +24,7 @@ from industrial_motion.planning.acm import config_dir
 from industrial_motion.planning.collision import CollisionScene, load_scene_yaml
 from industrial_motion.model.kinematics import fk_batch
 from industrial_motion.planning.ompl_planner import FINAL_CHECK_FACTOR, OmplPlanner
-from industrial_motion.planning.joint_path import DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, analytic_ik, joint_path
+from industrial_motion.planning.joint_path import DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, joint_path
 from industrial_motion.model.robot import load_robot, robot_paths
 
 RUNS = 20
@@ -66,7 +66,7 @@ def main():
     model = load_robot(*robot_paths("irb120"))
     scene_path = os.path.join(config_dir(), "scene.yaml")
     scene = CollisionScene.from_config(model, scene_path)
-    ik = analytic_ik(model)
+    ik = model.derived.analytic_ik
     rng = np.random.default_rng(0)
     rows = []
 

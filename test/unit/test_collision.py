@@ -10,7 +10,7 @@ from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair,
 from industrial_motion.planning.acm_generation import generate_allowed_collision_matrix
 from industrial_motion.planning.collision import CollisionScene, Obstacle, adjacent_link_pairs, load_scene_yaml
 from industrial_motion.errors import InvalidInput
-from industrial_motion.model.kinematics.fk import link_poses_kdl
+from industrial_motion.model.kinematics.kdl import link_poses_kdl
 from industrial_motion.model.robot import load_robot, robot_paths
 
 SCENE_YAML = os.path.join(config_dir(), "scene.yaml")

@@ -23,8 +23,9 @@ from industrial_motion.model.kinematics import (
     solve_ik,
     solve_ik_batch,
 )
-from industrial_motion.model.kinematics.fk import STACKED_BATCH_MAX, jacobian_kdl, joint_axes_batch, link_poses_kdl
-from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
+from industrial_motion.model.kinematics.fk import STACKED_BATCH_MAX, joint_axes_batch
+from industrial_motion.model.kinematics.kdl import jacobian_kdl, link_poses_kdl
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, NotOrthoParallel
 from industrial_motion.model.kinematics.ik_kdl import KdlIk, solve_kdl
 from industrial_motion.model.kinematics.pose import pose_errors
 from industrial_motion.model.robot import load_robot, robot_paths
@@ -141,8 +142,8 @@ def _wrist_singular(model):
 def _elbow_singular(model):
     q = model.mid_limits().copy()
     q[1], q[4] = 0.2, 0.7
-    if AnalyticIk.supports(model):
-        q[2] = AnalyticIk(model).geometry.psi3  # forearm stretched in line with the upper arm
+    if model.derived.analytic_ik is not None:
+        q[2] = model.derived.analytic_ik.geometry.psi3  # forearm stretched in line with the upper arm
     else:
         q[2] = 0.0  # UR5: axes 2, 3, 4 coplanar
     return q
@@ -153,7 +154,7 @@ def _shoulder_singular(model):
     from scipy.optimize import minimize_scalar
 
     q = model.mid_limits().copy()
-    q[2], q[4] = -0.9 if AnalyticIk.supports(model) else 1.2, 0.7
+    q[2], q[4] = -0.9 if model.derived.analytic_ik is not None else 1.2, 0.7
 
     def distance(q2):
         qq = q.copy()
@@ -190,11 +191,13 @@ def test_random_configurations_are_mostly_regular(model):
 
 def test_analytic_ik_supports_only_the_spherical_wrist_robot(model):
     if model.name == "abb_irb120":
-        assert AnalyticIk.supports(model)
+        assert model.derived.analytic_ik is not None
     else:
-        assert not AnalyticIk.supports(model)
-        with pytest.raises(RobotModelError, match="no spherical wrist"):
+        assert model.derived.analytic_ik is None
+        assert "no spherical wrist" in model.derived.no_analytic_ik_reason
+        with pytest.raises(NotOrthoParallel, match="no analytic IK: axes 4, 5, 6 do not meet in one point"):
             AnalyticIk(model)
+        assert issubclass(NotOrthoParallel, RobotModelError)
 
 
 def test_solve_ik_round_trip_on_1000_random_reachable_poses(model):
@@ -218,7 +221,7 @@ def test_solve_ik_round_trip_on_1000_random_reachable_poses(model):
 @pytest.mark.parametrize("q5", [0.0, 1e-12, -1e-10, 1e-8, -1e-6, 1e-4])
 def test_solve_ik_round_trip_at_and_near_the_wrist_singularity(model, q5):
     """At q5 -> 0 q4 and q6 are ill-conditioned individually; their sum must still be exact."""
-    q = random_configurations(model, 100 if AnalyticIk.supports(model) else 20, 21)
+    q = random_configurations(model, 100 if model.derived.analytic_ik is not None else 20, 21)
     q[:, 4] = q5
     poses = fk_batch(model, q)
     solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=1.0) for p in poses])
@@ -227,8 +230,8 @@ def test_solve_ik_round_trip_at_and_near_the_wrist_singularity(model, q5):
 
 
 def test_solve_ik_round_trip_with_the_elbow_stretched(model):
-    q = random_configurations(model, 100 if AnalyticIk.supports(model) else 20, 22)
-    q[:, 2] = AnalyticIk(model).geometry.psi3 if AnalyticIk.supports(model) else 0.0
+    q = random_configurations(model, 100 if model.derived.analytic_ik is not None else 20, 22)
+    q[:, 2] = model.derived.analytic_ik.geometry.psi3 if model.derived.analytic_ik is not None else 0.0
     poses = fk_batch(model, q)
     solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=1.0) for p in poses])
     dp, dr = pose_errors(fk_batch(model, solutions), poses)
@@ -267,7 +270,7 @@ def analytic_model(request):
 
 def test_analytic_every_flagged_branch_is_an_exact_solution_within_limits(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = random_configurations(model, ROUND_TRIP_POSES, 13)
     poses = fk_batch(model, q)
     sol, valid = ik.solve_batch(poses)
@@ -281,7 +284,7 @@ def test_analytic_every_flagged_branch_is_an_exact_solution_within_limits(analyt
 
 def test_analytic_solutions_contain_the_generating_configuration(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = random_configurations(model, ROUND_TRIP_POSES, 14)
     sol, valid = ik.solve_batch(fk_batch(model, q))
     gap = np.where(valid, np.abs(sol - q[:, None, :]).max(axis=2), np.inf).min(axis=1)
@@ -290,7 +293,7 @@ def test_analytic_solutions_contain_the_generating_configuration(analytic_model)
 
 def test_analytic_branches_are_distinct_and_reported_by_branch_of(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = random_configurations(model, 200, 15)
     for qi in q:
         s = ik.solve(fk(model, qi))
@@ -301,7 +304,7 @@ def test_analytic_branches_are_distinct_and_reported_by_branch_of(analytic_model
 
 def test_analytic_returns_eight_branches_for_a_dexterous_pose(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     # a pose in front of the robot, away from every singularity: all 8 branches exist geometrically
     pose = fk(model, np.array([0.3, 0.2, -0.4, 0.5, 0.8, 0.1]))
     s = ik.solve(pose)
@@ -311,9 +314,31 @@ def test_analytic_returns_eight_branches_for_a_dexterous_pose(analytic_model):
     assert dp.max() < 1e-12 and dr.max() < 1e-9
 
 
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_analytic_ik_accepts_solutions_exactly_on_a_joint_limit(analytic_model, side):
+    """Limits are inclusive (LIMIT_TOLERANCE): a pose made with a joint exactly on its limit is solved
+    by every entry point, with that joint returned on the limit (800 poses per joint and side)."""
+    model, ik = analytic_model, analytic_model.derived.analytic_ik
+    limit = model.lower if side == "lower" else model.upper
+    for j in range(model.n_joints):
+        q = random_configurations(model, 800, 40 + j)
+        q[:, j] = limit[j]
+        poses = fk_batch(model, q)
+        sol, valid = ik.solve_batch(poses, q)
+        gap = np.where(valid, np.abs(sol - q[:, None, :]).max(axis=2), np.inf).min(axis=1)
+        assert np.count_nonzero(gap > 1e-7) == 0, f"joint {j + 1} at its {side} limit"
+        nearest, found = ik.nearest_batch(poses, q)
+        assert found.all() and model.within_limits(nearest, 0.0).all()
+        np.testing.assert_allclose(nearest, q, atol=1e-7)
+        for k in range(0, 800, 40):
+            np.testing.assert_allclose(ik.nearest(poses[k], q[k]), q[k], atol=1e-7)
+            single = ik.solve(poses[k])
+            assert np.any(single.valid & (np.abs(single.q - q[k]).max(axis=1) < 1e-7))
+
+
 def test_analytic_lists_every_2pi_equivalent_of_joint_6_within_limits(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = np.array([0.3, 0.2, -0.4, 0.5, 0.8, 0.1])
     s = ik.solve(fk(model, q))
     same = s.valid & (np.abs(s.q[:, :5] - q[:5]).max(axis=1) < 1e-9)
@@ -323,7 +348,7 @@ def test_analytic_lists_every_2pi_equivalent_of_joint_6_within_limits(analytic_m
 
 def test_analytic_nearest_returns_the_closest_valid_solution(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     rng = np.random.default_rng(16)
     for qi in random_configurations(model, 100, 17):
         pose = fk(model, qi)
@@ -335,7 +360,7 @@ def test_analytic_nearest_returns_the_closest_valid_solution(analytic_model):
 
 def test_analytic_single_and_batched_agree(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = random_configurations(model, 100, 18)
     poses = fk_batch(model, q)
     qb, vb = ik.solve_batch(poses)
@@ -347,7 +372,7 @@ def test_analytic_single_and_batched_agree(analytic_model):
 
 def test_analytic_wrist_singular_pose_keeps_the_seed_q4(analytic_model):
     model = analytic_model
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     q = np.array([0.2, 0.1, -0.3, 0.4, 0.0, 0.6])  # q5 = 0: only q4 + q6 is determined
     seed = np.array([0.2, 0.1, -0.3, 1.0, 0.0, 0.0])
     sol = ik.nearest(fk(model, q), seed)
@@ -391,7 +416,7 @@ def test_nr_jl_meets_a_1e10_tolerance_from_a_nearby_seed_without_restarts(model)
 
 def _pose_reachable_only_outside_limits(model):
     """FK of a configuration beyond joint 1's limit whose other branches also violate a limit."""
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
     rng = np.random.default_rng(20)
     for _ in range(2000):
         q = rng.uniform(model.lower, model.upper)
@@ -403,7 +428,7 @@ def _pose_reachable_only_outside_limits(model):
 
 
 def test_pose_reachable_only_outside_limits_is_unreachable_for_every_solver(model):
-    if not AnalyticIk.supports(model):
+    if model.derived.analytic_ik is None:
         # UR5 limits are ±360°: every reachable pose has a solution inside; use a far pose instead
         pose = fk(model, np.zeros(6))
         pose[:3, 3] = [0.0, 0.0, 3.0]
@@ -427,7 +452,7 @@ def test_analytic_limit_failure_says_limits_and_distance_zero(analytic_model):
 def test_unreachable_pose_reports_its_distance_from_the_workspace(model):
     target = np.eye(4)
     target[:3, 3] = [2.0, 0.0, 0.29 if model.name == "abb_irb120" else 0.089159]
-    if AnalyticIk.supports(model):
+    if model.derived.analytic_ik is not None:
         # wrist centre = tool position - 72 mm along tool z (identity: +z); reach from axis 2 =
         # 270 mm + hypot(302, 70) mm (ABB dimensions)
         wrist = target[:3, 3] + np.array([0, 0, -0.072]) - np.array([0, 0, 0.29])
@@ -518,8 +543,8 @@ def _modified_irb120():
 
 def test_analytic_parameters_are_derived_from_the_urdf_not_typed_in():
     model = _modified_irb120()
-    assert AnalyticIk.supports(model)
-    ik = AnalyticIk(model)
+    ik = model.derived.analytic_ik
+    assert ik is not None
     g = ik.geometry
     assert g.axis3_sign == -1.0 and abs(g.psi5) > 0.1 and abs(g.wrist_zero[1]) > 0.01
     q = random_configurations(model, 500, 23)
@@ -543,7 +568,7 @@ def test_analytic_solver_refuses_a_wrist_whose_axes_do_not_meet():
     urdf_path, config_path = robot_paths("irb120")
     xml = open(urdf_path).read().replace('<origin xyz="0.072 0 0" rpy="0 0 0"/>', '<origin xyz="0.072 0.01 0" rpy="0 0 0"/>')
     model = load_robot_from_xml(xml, yaml.safe_load(open(config_path)))
-    assert not AnalyticIk.supports(model)
+    assert model.derived.analytic_ik is None
     # solve_ik falls back to KDL for it
     pose = fk(model, np.array([0.1, 0.2, -0.3, 0.4, 0.5, 0.6]))
     q = solve_ik(model, pose, model.mid_limits(), timeout=1.0)

@@ -12,7 +12,6 @@ from industrial_motion.model.kinematics import fk
 from industrial_motion.planning.ompl_planner import (
     FINAL_CHECK_FACTOR, GoalInCollision, GoalOutOfLimits, OmplPlanner, PlanningTimeout, StartInCollision,
     StartOutOfLimits, unwrap_into_limits)
-from industrial_motion.planning.joint_path import analytic_ik
 from industrial_motion.model.robot import load_robot, robot_paths
 
 ou.RNG.setSeed(1)  # before any OMPL random generator exists: the planners' sampling is reproducible
@@ -124,7 +123,7 @@ def test_cartesian_goal_takes_the_collision_free_branch_nearest_the_start(model,
     scene.remove_obstacle("box")
     q_goal = np.array([0.2, 1.2, -1.5, 0.3, 1.0, 0.0])
     pose = fk(model, q_goal)
-    sol = analytic_ik(model).solve(pose)
+    sol = model.derived.analytic_ik.solve(pose)
     branches = sorted(set(sol.branch[sol.valid].tolist()))
     assert len(branches) == 2
     planner = OmplPlanner(scene)

@@ -7,11 +7,10 @@ from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
 from industrial_motion.planning.collision import CollisionScene, Obstacle
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics import fk, fk_batch, jacobian
-from industrial_motion.model.kinematics.fk import fk_kdl
+from industrial_motion.model.kinematics.kdl import fk_kdl
 from industrial_motion.planning.joint_path import (
     DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE, BranchChange, DeviationNotMet, JointJump,
-    JointPathOptions, PathInCollision, PathJointLimit, PathUnreachable, SingularPath, analytic_ik, joint_path,
-    reference_manipulability)
+    JointPathOptions, PathInCollision, PathJointLimit, PathUnreachable, SingularPath, joint_path)
 from industrial_motion.model.robot import load_robot, robot_paths
 
 Q_A = np.array([0.3, 0.3, 0.2, 0.4, 0.8, 0.2])
@@ -47,7 +46,7 @@ def test_joint_path_fields_follow_the_cartesian_path(model):
     np.testing.assert_allclose(path.s, path.u * cart.length, atol=1e-15)
     assert np.all(np.diff(path.s) > 0) and abs(path.s[-1] - np.linalg.norm([-0.1, 0.2, -0.05])) < 1e-12
     np.testing.assert_allclose(path.angle[-1], 0.3, atol=1e-12)
-    assert path.branch == analytic_ik(model).branch_of(Q_A)
+    assert path.branch == model.derived.analytic_ik.branch_of(Q_A)
     assert path.max_position_deviation <= DEFAULT_POSITION_TOLERANCE
     jac = path.jacobians(model)
     np.testing.assert_allclose(jac[7], jacobian(model, path.positions[7]), atol=1e-12)
@@ -103,19 +102,19 @@ def test_path_through_wrist_singularity_is_rejected_with_index_and_pattern(model
     q_singular = np.array([0, 0.3, 0.2, 0, 0.0, 0])
     p = fk(model, q_singular)
     a, b = shifted(p, [0, 0, 0.05]), shifted(p, [0, 0, -0.05])
-    q0 = analytic_ik(model).nearest(a, np.array([0, 0.3, 0.2, 0, 0.2, 0]))
+    q0 = model.derived.analytic_ik.nearest(a, np.array([0, 0.3, 0.2, 0, 0.2, 0]))
     with pytest.raises(SingularPath, match=r"waypoint (49|50|51): manipulability .* < .*; nearest singular pattern: wrist"):
         joint_path(model, line_waypoints(a, b, max_step=0.001), q0)
 
 
 def test_elbow_singularity_named_as_elbow(model):
     # arm stretched: joint 3 at the angle aligning axis 2, axis 3 and the wrist centre
-    ik = analytic_ik(model)
+    ik = model.derived.analytic_ik
     psi3 = ik.geometry.psi3
     q = np.array([0.0, 0.2, 0.0, 0.0, 0.7, 0.0])
     q[2] = ik.geometry.axis3_sign * psi3  # the elbow root where both q3 solutions merge
     p = fk(model, q)
-    threshold = 0.02 * reference_manipulability(model)
+    threshold = 0.02 * model.derived.reference_manipulability
     from industrial_motion.model.kinematics import manipulability
     assert manipulability(model, q) < threshold
     q_start = q.copy()
@@ -270,9 +269,7 @@ def test_ik_mode_and_unreachable_messages_of_the_numeric_solvers(model):
 
 
 def test_missing_solution_on_the_start_branch_only_is_a_branch_change(model, monkeypatch):
-    from industrial_motion.planning import joint_path as path_module
-
-    real = analytic_ik(model)
+    real = model.derived.analytic_ik
     branch = real.branch_of(Q_A)
 
     class OneBranchLost:
@@ -290,7 +287,7 @@ def test_missing_solution_on_the_start_branch_only_is_a_branch_change(model, mon
             valid[3:, ~lost] = True  # pretend another branch covers the pose
             return q, valid
 
-    monkeypatch.setattr(path_module, "analytic_ik", lambda m: OneBranchLost())
+    monkeypatch.setattr(model.derived, "analytic_ik", OneBranchLost())
     start = fk(model, Q_A)
     with pytest.raises(BranchChange, match=rf"waypoint 4: no IK solution on the start branch {branch}; the pose is "
                                            r"reachable only on branches \[.*\], a branch change is not allowed"):

@@ -4,10 +4,10 @@ The model is built once (Pinocchio's model/data split): the serial chain from th
 group's base link to its tip link, joint limits (position from the URDF, velocity and
 acceleration from ``config/*.yaml`` in MoveIt's ``joint_limits.yaml`` form), Cartesian limits in
 the Pilz ``cartesian_limits.yaml`` form, the servo period, the links' visual and collision
-primitives, and a PyKDL chain.  Debian ships no ``kdl_parser_py``, so :func:`kdl_chain_from_urdf`
-does the URDF -> KDL conversion the way ``kdl_parser`` does in C++: each joint becomes a
-``KDL::Segment`` named after its child link, with ``Joint(name, F.p, F.M * axis, RotAxis)`` and
-``f_tip = F``, where ``F`` is the joint's ``<origin>`` (so the segment pose is ``F * Rot(axis, q)``).
+primitives, and a PyKDL chain (:func:`industrial_motion.model.kinematics.kdl.kdl_chain_from_joints`).
+What the kinematics derives from the chain is computed here too, once: the numpy FK tables
+(``fk_tables``) and :class:`~industrial_motion.model.kinematics.derived.DerivedKinematics`
+(``derived``: analytic IK, singularity structure, reference manipulability, per-thread KDL solvers).
 
 Frames: ``aMb`` is the pose of frame b in frame a as a (4, 4) homogeneous matrix, metres.
 """
@@ -26,6 +26,9 @@ from lxml import etree
 
 from industrial_motion.errors import InvalidInput, RobotModelError
 from industrial_motion.model import rotations
+from industrial_motion.model.kinematics.derived import DerivedKinematics
+from industrial_motion.model.kinematics.fk import build_fk_tables
+from industrial_motion.model.kinematics.kdl import kdl_chain_from_joints
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits
 
 #: Directory of this package's repository (urdf/, config/ live there).
@@ -154,6 +157,8 @@ class RobotModel:
     chain_joints : tuple of ChainJoint, the L - 1 joints between consecutive ``link_names``.
     visual, collision : mapping link name -> tuple of Shape, for every link of the chain.
     kdl_chain : PyKDL.Chain of the same joints (segment i ends in ``link_names[i + 1]``).
+    fk_tables : FkTables, the numpy FK constants (derived at construction).
+    derived : DerivedKinematics (derived at construction, after ``fk_tables``).
     """
 
     name: str
@@ -170,6 +175,13 @@ class RobotModel:
     visual: Mapping = field(repr=False)
     collision: Mapping = field(repr=False)
     kdl_chain: object = field(repr=False)
+    fk_tables: object = field(init=False, repr=False)
+    derived: DerivedKinematics = field(init=False, repr=False)
+
+    def __post_init__(self):
+        # frozen: derived fields are set once here; FK first, every other derivation runs FK
+        object.__setattr__(self, "fk_tables", build_fk_tables(self.chain_joints))
+        object.__setattr__(self, "derived", DerivedKinematics(self))
 
     @property
     def lower(self) -> np.ndarray:
@@ -255,8 +267,8 @@ class RobotModel:
                         f"{limit:.6f} rad")
         return np.clip(q, self.lower, self.upper)
 
-    def within_limits(self, q, tolerance: float = 0.0) -> np.ndarray:
-        """Boolean (...,) array: every joint of q (..., n) within [lower - tol, upper + tol]."""
+    def within_limits(self, q, tolerance: float = LIMIT_TOLERANCE) -> np.ndarray:
+        """Boolean (...,) array: every joint of q (..., n) within [lower - tol, upper + tol] (inclusive)."""
         q = np.asarray(q, dtype=float)
         return np.all((q >= self.lower - tolerance) & (q <= self.upper + tolerance), axis=-1)
 
@@ -424,48 +436,6 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
         collision=MappingProxyType(collision),
         kdl_chain=kdl_chain_from_joints(tuple(chain_joints)),
     )
-
-
-def kdl_chain_from_joints(chain_joints):
-    """PyKDL.Chain of the given ChainJoint sequence (kdl_parser's URDF -> KDL mapping).
-
-    Segment i is named after ``chain_joints[i].child_link``; its joint is
-    ``Joint(name, F.p, F.M * axis, RotAxis | TransAxis)`` and ``f_tip = F`` with ``F`` the URDF
-    origin, so ``segment.pose(q) = F * Rot(axis, q)`` (URDF semantics); fixed joints become
-    ``Joint.Fixed`` segments.
-    """
-    import PyKDL
-
-    chain = PyKDL.Chain()
-    for j in chain_joints:
-        frame = kdl_frame(j.parent_M_joint)
-        if j.type == "fixed":
-            joint = PyKDL.Joint(j.name, PyKDL.Joint.Fixed)
-        else:
-            axis = frame.M * PyKDL.Vector(*(float(a) for a in j.axis))
-            kind = PyKDL.Joint.RotAxis if j.type == "revolute" else PyKDL.Joint.TransAxis
-            joint = PyKDL.Joint(j.name, frame.p, axis, kind)
-        chain.addSegment(PyKDL.Segment(j.child_link, joint, frame))
-    return chain
-
-
-def kdl_frame(a_M_b):
-    """PyKDL.Frame of a (4, 4) homogeneous matrix."""
-    import PyKDL
-
-    m = np.asarray(a_M_b, dtype=float)
-    rot = PyKDL.Rotation(*(float(x) for x in m[:3, :3].ravel()))
-    return PyKDL.Frame(rot, PyKDL.Vector(float(m[0, 3]), float(m[1, 3]), float(m[2, 3])))
-
-
-def matrix_from_kdl_frame(frame) -> np.ndarray:
-    """(4, 4) homogeneous matrix of a PyKDL.Frame."""
-    out = np.eye(4)
-    for i in range(3):
-        for k in range(3):
-            out[i, k] = frame.M[i, k]
-        out[i, 3] = frame.p[i]
-    return out
 
 
 def _frozen(a) -> np.ndarray:

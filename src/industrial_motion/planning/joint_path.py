@@ -29,7 +29,6 @@ Cartesian arc length ``s`` (and rotation angle) of each waypoint: what the time 
 (TCP velocity along the path is ``jacobian(model, q) @ q̇``, see :meth:`JointPath.jacobians`).
 """
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Optional
 
 import numpy as np
@@ -39,7 +38,7 @@ from industrial_motion.errors import (InCollision, InvalidInput, JointLimitViola
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
 from industrial_motion.model.kinematics.pose import pose_errors
-from industrial_motion.model.kinematics.jacobian import jacobian_batch, manipulability_batch, singularity
+from industrial_motion.model.kinematics.jacobian import jacobian_batch, singularity
 
 DEFAULT_POSITION_TOLERANCE = 1e-5  # m (0.01 mm): TCP position deviation allowed between waypoints
 DEFAULT_ORIENTATION_TOLERANCE = np.deg2rad(0.01)  # rad (0.01°): TCP orientation deviation allowed
@@ -48,9 +47,7 @@ JUMP_BOUND_FACTOR = 2.0  # allowance over the first-order joint-step bound |row_
 # default singularity threshold, fraction of the reference manipulability; on the IRB 120 it is reached
 # 0.26-0.38 deg from the wrist singularity (measured at q2, q3 = (0, 0), (0.3, 0.2), (0.7, 0.1) rad)
 MIN_MANIPULABILITY_RATIO = 0.02
-REFERENCE_SAMPLES = 2000  # seeded random configurations whose median manipulability is the reference
 MAX_SUBDIVISION_DEPTH = 12  # a segment is halved at most this often (step / 4096)
-KDL_TOLERANCE = 1e-10  # m and rad: acceptance tolerance of the KDL solver (ik="kdl", LMA + Gauss-Newton polish)
 KDL_TIMEOUT = 0.05  # s: KDL budget per waypoint
 
 
@@ -96,7 +93,7 @@ class JointPathOptions:
         Max TCP orientation deviation between waypoints (default 0.01°).
     min_manipulability : float or None
         Yoshikawa manipulability below which a waypoint is singular; None (default):
-        ``MIN_MANIPULABILITY_RATIO`` × the robot's reference manipulability (:func:`reference_manipulability`).
+        ``MIN_MANIPULABILITY_RATIO`` × the robot's reference manipulability (``model.derived.reference_manipulability``).
     jump_factor : float
         JUMP_BOUND_FACTOR (default 2).
     max_subdivision_depth : int
@@ -171,39 +168,12 @@ class JointPath:
 # ----------------------------------------------------------------------------------------------
 
 
-@lru_cache(maxsize=8)
-def _reference_manipulability(model_id, model):
-    rng = np.random.default_rng(0)
-    Q = rng.uniform(model.lower, model.upper, size=(REFERENCE_SAMPLES, len(model.joint_names)))
-    return float(np.median(manipulability_batch(model, Q)))
-
-
-def reference_manipulability(model):
-    """Median Yoshikawa manipulability over 2,000 seeded uniform random configurations within the limits.
-
-    Gives the robot's scale (units m³ for a 6R arm), so the default threshold is robot independent.
-    """
-    return _reference_manipulability(id(model), model)
-
-
 def _twist_steps(poses):
     """6-D steps [Δp; Δφ] (K-1, 6) between consecutive poses, Δφ the rotation vector in the base frame."""
     dp = np.diff(poses[:, :3, 3], axis=0)
     r0 = poses[:-1, :3, :3]
     local = rotations.relative_rotvec(r0, poses[1:, :3, :3])
     return np.hstack([dp, (r0 @ local[:, :, None])[:, :, 0]])
-
-
-@lru_cache(maxsize=8)
-def _analytic_ik_cached(model_id, model):
-    from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
-
-    return AnalyticIk(model) if AnalyticIk.supports(model) else None
-
-
-def analytic_ik(model):
-    """The (cached) AnalyticIk of the model, or None if the arm is not ortho-parallel with a spherical wrist."""
-    return _analytic_ik_cached(id(model), model)
 
 
 class _IkAlongPath:
@@ -217,11 +187,9 @@ class _IkAlongPath:
             raise InvalidInput(f"ik must be 'auto', 'analytic' or 'kdl', got '{mode}'")
         self._kdl = None
         if mode == "kdl":
-            from industrial_motion.model.kinematics.ik_kdl import KdlIk
-
-            self._kdl = KdlIk(model, "lma_polish", KDL_TOLERANCE, KDL_TOLERANCE)
+            self._kdl = model.derived.kdl().ik
         else:
-            self.analytic = analytic_ik(model)
+            self.analytic = model.derived.analytic_ik
             if self.analytic is not None:
                 self.branch = int(self.analytic.branch_of(q_start))
             elif mode == "analytic":
@@ -359,7 +327,7 @@ def _nearest_pattern(model, q):
     measures = {}
     if report.wrist_sin is not None:
         measures["wrist"] = (report.wrist_sin, f"sin(angle(axis 4, axis 6)) = {report.wrist_sin:.3g}")
-    scale = _arm_length(model)
+    scale = model.derived.arm_length
     if report.elbow_distance is not None:
         measures["elbow"] = (report.elbow_distance / scale,
                              f"elbow point {report.elbow_distance * 1e3:.3g} mm from the plane of axes 2, 3")
@@ -370,19 +338,6 @@ def _nearest_pattern(model, q):
         return f"near a singularity (smallest singular value {report.sigma_min:.3g}; no named pattern for this arm)"
     nearest = min(measures, key=lambda k: measures[k][0])
     return f"nearest singular pattern: {nearest} ({measures[nearest][1]})"
-
-
-@lru_cache(maxsize=8)
-def _arm_length_cached(model_id, model):
-    from industrial_motion.model.kinematics.fk import joint_axes_batch
-
-    _, origins, tip = joint_axes_batch(model, np.zeros((1, len(model.joint_names))))
-    return float(np.linalg.norm(tip[0] - origins[0, 1]))
-
-
-def _arm_length(model):
-    """Distance from joint 2 to the tip at the zero configuration, m (scale of the elbow/shoulder measures)."""
-    return _arm_length_cached(id(model), model)
 
 
 def _check_jumps(model, Q, poses, index, factor, jac):
@@ -438,7 +393,7 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
                            f"(limit {START_POSE_TOLERANCE:g} m / rad)")
     _check_limits(model, q_start[None], ["start"])
     threshold = (options.min_manipulability if options.min_manipulability is not None
-                 else MIN_MANIPULABILITY_RATIO * reference_manipulability(model))
+                 else MIN_MANIPULABILITY_RATIO * model.derived.reference_manipulability)
     ik = _IkAlongPath(model, q_start, options.ik)
     index = np.arange(len(poses0))
     try:

@@ -28,7 +28,7 @@ from ompl import base as ob, geometric as og, util as ou
 
 from industrial_motion.errors import (InCollision, InvalidInput, JointLimitViolation, MoveItErrorCode,
                                       PlanningFailed, UnreachablePose)
-from industrial_motion.model.kinematics import AnalyticIk, solve_ik
+from industrial_motion.model.kinematics import solve_ik
 from industrial_motion.model.limits import LIMIT_TOLERANCE
 
 DEFAULT_PLANNER = "RRTConnect"
@@ -261,8 +261,9 @@ class OmplPlanner:
     def _ik_candidates(self, base_M_tip, q_start):
         """IK solutions of ``base_M_tip`` unwrapped towards ``q_start``: list of (q (n,) rad, branch or None)."""
         out = []
-        if AnalyticIk.supports(self.model):
-            sol = AnalyticIk(self.model).solve(base_M_tip)
+        analytic = self.model.derived.analytic_ik
+        if analytic is not None:
+            sol = analytic.solve(base_M_tip)
             for q, valid, branch in zip(sol.q, sol.valid, sol.branch):
                 if valid:
                     q = self._unwrap_into_limits(np.asarray(q, float), q_start)

@@ -24,7 +24,6 @@ from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
 from industrial_motion.model.kinematics import link_poses
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
-from industrial_motion.planning.joint_path import reference_manipulability
 from industrial_motion.ros.conversions import (matrix_from_pose, ordered_positions, pose_array_from_matrices,
                                                trajectory_to_msg)
 from industrial_motion.ros.error_codes import plan_error
@@ -70,9 +69,6 @@ class PlannerNode:
         self.model = model
         self.scene = scene
         self.generators = make_generators(model, scene, config)
-        # The singularity threshold of LIN/CIRC is relative to the robot's reference manipulability,
-        # computed once per model (seconds on a loaded machine): do it at start-up, not in the first request.
-        reference_manipulability(model)
         self._lock = threading.Lock()
         self._joint_state = None
         self._last_path = None

@@ -8,8 +8,9 @@ API::
     solve_ik(model, base_M_tip, seed) -> (n,)   raises UnreachablePose
 """
 
-from industrial_motion.model.kinematics.fk import fk, fk_batch, fk_kdl, link_poses, link_poses_batch
-from industrial_motion.model.kinematics.ik import ik_solver_for, solve_ik, solve_ik_batch
+from industrial_motion.model.kinematics.fk import fk, fk_batch, link_poses, link_poses_batch
+from industrial_motion.model.kinematics.ik import solve_ik, solve_ik_batch
+from industrial_motion.model.kinematics.kdl import fk_kdl
 from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, IkSolutions
 from industrial_motion.model.kinematics.ik_kdl import KdlIk, KdlIkResult
 from industrial_motion.model.kinematics.jacobian import (
@@ -35,7 +36,6 @@ __all__ = [
     "SingularityReport",
     "solve_ik",
     "solve_ik_batch",
-    "ik_solver_for",
     "AnalyticIk",
     "IkSolutions",
     "KdlIk",

@@ -1,6 +1,6 @@
-"""Forward kinematics: KDL (reference) and a vectorised numpy implementation over N configurations.
+"""Forward kinematics: a vectorised numpy implementation over N configurations (KDL reference: :mod:`.kdl`).
 
-The numpy FK precomputes, once per model, every joint's fixed placement and axis.  For a revolute
+The numpy FK precomputes, once per model (:func:`build_fk_tables`, at load), every joint's fixed placement and axis.  For a revolute
 joint with placement ``F`` (rotation ``F_R``, translation ``F_p``) and unit axis ``a`` (skew matrix
 ``K``), Rodrigues' formula gives the joint's local rotation
 
@@ -15,7 +15,6 @@ Poses are (4, 4) homogeneous ``base_M_link`` matrices, metres; joint values rad 
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,19 +116,12 @@ def _table(index, kind, placement, axis):
     return _JointTable(index, kind == "revolute", *parts, trans, axis_parent, *sparse)
 
 
-_TABLES = {}
-_TABLES_LOCK = threading.Lock()
-
-
-def fk_tables(model) -> FkTables:
-    """The FK constants of ``model`` (computed on first use, then cached per model)."""
-    tables = _TABLES.get(id(model))
-    if tables is not None and tables[0] is model:
-        return tables[1]
+def build_fk_tables(chain_joints) -> FkTables:
+    """The FK constants of a chain (``RobotModel.chain_joints``); the model builds them once, at load."""
     folded = []
     links = []
     pending = np.eye(4)
-    for j in model.chain_joints:
+    for j in chain_joints:
         links.append(_table(j.index, j.type, j.parent_M_joint, j.axis))
         placement = pending @ j.parent_M_joint
         if j.type == "fixed":
@@ -137,10 +129,7 @@ def fk_tables(model) -> FkTables:
         else:
             folded.append(_table(j.index, j.type, placement, j.axis))
             pending = np.eye(4)
-    result = FkTables(tuple(folded), pending, tuple(links), _stack(folded), _stack(links))
-    with _TABLES_LOCK:
-        _TABLES[id(model)] = (model, result)
-    return result
+    return FkTables(tuple(folded), pending, tuple(links), _stack(folded), _stack(links))
 
 
 def check_configurations(model, q, name="Q") -> np.ndarray:
@@ -289,7 +278,7 @@ def fk_batch(model, Q) -> np.ndarray:
     Q = check_configurations(model, Q)
     single = Q.ndim == 1
     Q = np.atleast_2d(Q)
-    tables = fk_tables(model)
+    tables = model.fk_tables
     if Q.shape[0] <= STACKED_BATCH_MAX:
         out = _stacked_chain(tables.folded_stack, Q)[:, -1] @ tables.tail
         return out[0] if single else out
@@ -344,7 +333,7 @@ def _stacked_chain(stack, Q):
 def joint_axes(model, q):
     """World axes (n, 3), points on the axes (n, 3) and tip position (3,) for one configuration."""
     q = model.check_configuration(q)
-    tables = fk_tables(model)
+    tables = model.fk_tables
     stack = tables.folded_stack
     chain = _single_chain(stack, q)
     rot = chain[:-1, :3, :3]
@@ -361,7 +350,7 @@ def fk(model, q) -> np.ndarray:
     are built in one vectorised step and multiplied as 4x4 matrices.
     """
     q = model.check_configuration(q)
-    tables = fk_tables(model)
+    tables = model.fk_tables
     local = _single_locals(tables.folded_stack, q)
     acc = local[0]
     for k in range(1, local.shape[0]):
@@ -377,7 +366,7 @@ def link_poses_batch(model, Q) -> np.ndarray:
     (N, L, 4, 4) array, ``base_M_link``; index 0 is the base link (identity).
     """
     Q = np.atleast_2d(check_configurations(model, Q))
-    tables = fk_tables(model)
+    tables = model.fk_tables
     if Q.shape[0] <= STACKED_BATCH_MAX:
         return _stacked_chain(tables.links_stack, Q)
     out = np.empty((Q.shape[0], len(model.link_names), 4, 4))
@@ -393,7 +382,7 @@ def link_poses_batch(model, Q) -> np.ndarray:
 def link_poses(model, q) -> np.ndarray:
     """Poses (L, 4, 4) of ``model.link_names`` in the base frame for one configuration q (n,)."""
     q = model.check_configuration(q)
-    return _single_chain(fk_tables(model).links_stack, q)
+    return _single_chain(model.fk_tables.links_stack, q)
 
 
 def joint_axes_batch(model, Q):
@@ -406,7 +395,7 @@ def joint_axes_batch(model, Q):
     tip : (N, 3) tip position, m.
     """
     Q = np.atleast_2d(check_configurations(model, Q))
-    tables = fk_tables(model)
+    tables = model.fk_tables
     if Q.shape[0] <= STACKED_BATCH_MAX:
         stack = tables.folded_stack
         chain = _stacked_chain(stack, Q)
@@ -433,82 +422,3 @@ def joint_axes_batch(model, Q):
     for i in range(3):
         tip[:, i] = _add(pos[i], tip_offset[i])
     return axes, origins, tip
-
-
-# ------------------------------------------------------------------------------------------ KDL
-
-_KDL_LOCAL = threading.local()
-
-
-def per_thread_model_cache(local, model, build):
-    """``build(model)``, computed once per thread and RobotModel and kept in ``local`` (a threading.local).
-
-    KDL solvers keep internal state, so they are not shared between threads; the cache is keyed by
-    the model object itself (an id alone could be reused by a new model after the old one is freed).
-    """
-    cache = getattr(local, "cache", None)
-    if cache is None:
-        cache = local.cache = {}
-    entry = cache.get(id(model))
-    if entry is None or entry[0] is not model:
-        entry = (model, build(model))
-        cache[id(model)] = entry
-    return entry[1]
-
-
-def _kdl_solvers(model):
-    """(model, ChainFkSolverPos_recursive, ChainJntToJacSolver) of ``model`` for this thread."""
-    import PyKDL
-
-    return per_thread_model_cache(_KDL_LOCAL, model, lambda m: (
-        m, PyKDL.ChainFkSolverPos_recursive(m.kdl_chain), PyKDL.ChainJntToJacSolver(m.kdl_chain)))
-
-
-def jnt_array(q):
-    """PyKDL.JntArray of a (n,) vector."""
-    import PyKDL
-
-    arr = PyKDL.JntArray(len(q))
-    for i, v in enumerate(q):
-        arr[i] = float(v)
-    return arr
-
-
-def fk_kdl(model, q) -> np.ndarray:
-    """Tip pose (4, 4) by KDL's ChainFkSolverPos_recursive (the reference for :func:`fk_batch`)."""
-    import PyKDL
-
-    from industrial_motion.model.robot import matrix_from_kdl_frame
-
-    q = model.check_configuration(q)
-    frame = PyKDL.Frame()
-    _kdl_solvers(model)[1].JntToCart(jnt_array(q), frame)
-    return matrix_from_kdl_frame(frame)
-
-
-def link_poses_kdl(model, q) -> np.ndarray:
-    """Poses (L, 4, 4) of ``model.link_names`` by KDL (segment k ends in link k + 1)."""
-    import PyKDL
-
-    from industrial_motion.model.robot import matrix_from_kdl_frame
-
-    q = model.check_configuration(q)
-    solver = _kdl_solvers(model)[1]
-    arr = jnt_array(q)
-    out = np.empty((len(model.link_names), 4, 4))
-    out[0] = np.eye(4)
-    for k in range(1, len(model.link_names)):
-        frame = PyKDL.Frame()
-        solver.JntToCart(arr, frame, k)
-        out[k] = matrix_from_kdl_frame(frame)
-    return out
-
-
-def jacobian_kdl(model, q) -> np.ndarray:
-    """(6, n) Jacobian by KDL's ChainJntToJacSolver (reference point: tip, base frame axes)."""
-    import PyKDL
-
-    q = model.check_configuration(q)
-    jac = PyKDL.Jacobian(model.n_joints)
-    _kdl_solvers(model)[2].JntToJac(jnt_array(q), jac)
-    return np.array([[jac[r, c] for c in range(model.n_joints)] for r in range(6)])

@@ -8,14 +8,10 @@ within a time budget (:mod:`industrial_motion.model.kinematics.ik_kdl`).
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 
 from industrial_motion.errors import UnreachablePose
-from industrial_motion.model.kinematics.fk import per_thread_model_cache
 from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
-from industrial_motion.model.kinematics.ik_kdl import KdlIk
 
 #: Time budget of the KDL fallback of :func:`solve_ik`, s.  Seeds from a neighbouring waypoint
 #: converge in the first attempt; the budget only matters for far or unreachable targets.
@@ -23,18 +19,6 @@ KDL_FALLBACK_TIMEOUT = 0.05
 #: Tolerances of the KDL fallback (the analytic solver is exact to rounding).
 KDL_POSITION_TOLERANCE = 1e-10  # m
 KDL_ORIENTATION_TOLERANCE = 1e-10  # rad
-
-_LOCAL = threading.local()
-
-
-def ik_solver_for(model):
-    """The solver :func:`solve_ik` uses for ``model``: an AnalyticIk or a KdlIk (cached per thread)."""
-    def build(m):
-        if AnalyticIk.supports(m):
-            return AnalyticIk(m)
-        return KdlIk(m, "lma_polish", KDL_POSITION_TOLERANCE, KDL_ORIENTATION_TOLERANCE)
-
-    return per_thread_model_cache(_LOCAL, model, build)
 
 
 def solve_ik(model, base_M_tip, seed, timeout: float = KDL_FALLBACK_TIMEOUT) -> np.ndarray:
@@ -56,7 +40,7 @@ def solve_ik(model, base_M_tip, seed, timeout: float = KDL_FALLBACK_TIMEOUT) -> 
     InvalidInput
         NaN/inf or malformed pose / seed.
     """
-    solver = ik_solver_for(model)
+    solver = model.derived.ik_solver()
     if isinstance(solver, AnalyticIk):
         return solver.nearest(base_M_tip, seed)
     result = solver.solve(base_M_tip, seed, timeout)
@@ -76,7 +60,7 @@ def solve_ik_batch(model, poses, seeds, timeout: float = KDL_FALLBACK_TIMEOUT):
 
     Rows where ``found`` is False hold NaN.  Vectorised for analytic robots.
     """
-    solver = ik_solver_for(model)
+    solver = model.derived.ik_solver()
     seeds = np.asarray(seeds, dtype=float)
     if isinstance(solver, AnalyticIk):
         q, found = solver.nearest_batch(poses, seeds)

@@ -38,9 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from industrial_motion.errors import UnreachablePose
+from industrial_motion.errors import RobotModelError, UnreachablePose
 from industrial_motion.model.kinematics.fk import fk, joint_axes_batch
 from industrial_motion.model.kinematics.pose import check_pose, check_poses
+from industrial_motion.model.limits import LIMIT_TOLERANCE
 
 #: Geometric tests of the structure (axes perpendicular / parallel / intersecting), m or sine.
 STRUCTURE_TOLERANCE = 1e-9
@@ -48,8 +49,6 @@ STRUCTURE_TOLERANCE = 1e-9
 WRIST_SINGULAR_SIN = 1e-12
 #: Relative slack on the arccos arguments (|x| ≤ 1 + slack is clipped to ±1, beyond it unreachable).
 ACOS_SLACK = 1e-10
-#: Joint values within this of a limit (rad) count as inside it.
-LIMIT_SLACK = 1e-12
 TWO_PI = 2.0 * math.pi
 #: Guard against floating-point drift when counting the 2π turns that fit in a joint range (in turns).
 TURN_COUNT_EPS = 1e-9
@@ -109,44 +108,39 @@ def _line_closest(p1, u1, p2, u2):
     return p1 + (b * e - d) / denom * u1, p2 + (e - b * d) / denom * u2
 
 
-_GEOMETRIES = {}
+class NotOrthoParallel(RobotModelError):
+    """The robot is not an ortho-parallel 6R arm with a spherical wrist: it has no analytic IK."""
 
 
-def derive_geometry(model):
-    """OpwGeometry of the model, or a string saying why the model is not in the OPW class.
+def derive_geometry(model) -> OpwGeometry:
+    """The OPW parameters of ``model``, derived from its joint axes at q = 0 (module docstring).
 
-    Cached per model (the derivation runs FK and line intersections, ~1 ms), so
-    :meth:`AnalyticIk.supports` and the constructor are cheap to call repeatedly.
+    Raises
+    ------
+    NotOrthoParallel
+        Naming the structural test the model fails (joint count or type, axes not perpendicular /
+        parallel, no spherical wrist).
     """
-    entry = _GEOMETRIES.get(id(model))
-    if entry is not None and entry[0] is model:
-        return entry[1]
-    result = _derive_geometry(model)
-    _GEOMETRIES[id(model)] = (model, result)
-    return result
-
-
-def _derive_geometry(model):
     if model.n_joints != 6:
-        return f"{model.n_joints} joints, not 6"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: {model.n_joints} joints, not 6")
     if any(j.type != "revolute" for j in model.chain_joints if j.index >= 0):
-        return "not every joint is revolute"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: not every joint is revolute")
     axes, origins, _ = joint_axes_batch(model, np.zeros((1, 6)))
     u, o = axes[0], origins[0]
     tol = STRUCTURE_TOLERANCE
     if abs(float(u[0] @ u[1])) > tol:
-        return "axes 1 and 2 are not perpendicular"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: axes 1 and 2 are not perpendicular")
     if np.linalg.norm(np.cross(u[1], u[2])) > tol:
-        return "axes 2 and 3 are not parallel"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: axes 2 and 3 are not parallel")
     for a, b in ((3, 4), (4, 5)):
         if abs(float(u[a] @ u[b])) > tol:
-            return f"axes {a + 1} and {b + 1} are not perpendicular"
+            raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: axes {a + 1} and {b + 1} are not perpendicular")
     c45 = _line_closest(o[3], u[3], o[4], u[4])
     c56 = _line_closest(o[4], u[4], o[5], u[5])
     if c45 is None or c56 is None:
-        return "wrist axes are parallel"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: wrist axes are parallel")
     if np.linalg.norm(c45[0] - c45[1]) > tol or np.linalg.norm(c56[0] - c56[1]) > tol or np.linalg.norm(c45[1] - c56[0]) > tol:
-        return "axes 4, 5, 6 do not meet in one point (no spherical wrist)"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: axes 4, 5, 6 do not meet in one point (no spherical wrist)")
     wrist0 = c45[1]
     # canonical frame: z = u1, y = u2, x = y x z, origin = foot of axis 1 on the common normal with axis 2
     z, y = u[0], u[1]
@@ -165,7 +159,7 @@ def _derive_geometry(model):
     p23 = np.array([p3[0] - p2[0], p3[2] - p2[2]])
     w3 = np.array([w0[0] - p3[0], w0[2] - p3[2]])
     if np.linalg.norm(p23) < tol or np.linalg.norm(w3) < tol:
-        return "axes 2 and 3 coincide or the wrist centre lies on axis 3"
+        raise NotOrthoParallel(f"robot {model.name!r} has no analytic IK: axes 2 and 3 coincide or the wrist centre lies on axis 3")
     tip0 = fk(model, np.zeros(6))
     tip_to_wrist = tip0[:3, :3].T @ (wrist0 - tip0[:3, 3])
     u4, u5, u6 = rot.T @ u[3], rot.T @ u[4], rot.T @ u[5]
@@ -196,22 +190,12 @@ class AnalyticIk:
 
     Raises
     ------
-    RobotModelError
-        If the model is not ortho-parallel with a spherical wrist (check :meth:`supports`).
+    NotOrthoParallel
+        If the model is not ortho-parallel with a spherical wrist (:func:`derive_geometry`).
     """
 
-    _PREPARED = {}  # id(model) -> (model, attribute dict): instances are immutable after __init__
-
     def __init__(self, model):
-        from industrial_motion.errors import RobotModelError
-
-        entry = AnalyticIk._PREPARED.get(id(model))
-        if entry is not None and entry[0] is model:
-            self.__dict__.update(entry[1])
-            return
         geometry = derive_geometry(model)
-        if isinstance(geometry, str):
-            raise RobotModelError(f"robot {model.name!r} has no analytic IK: {geometry}")
         self.model = model
         self.geometry = geometry
         self._lower = np.asarray(model.lower, dtype=float)
@@ -232,12 +216,6 @@ class AnalyticIk:
         self._inner = abs(math.hypot(*geometry.p23) - math.hypot(*geometry.w3))
         self._e_identity = bool(np.array_equal(geometry.wrist_basis, np.eye(3)))
         self._float_geometry()
-        AnalyticIk._PREPARED[id(model)] = (model, dict(self.__dict__))
-
-    @staticmethod
-    def supports(model) -> bool:
-        """True if the model is an ortho-parallel 6R arm with a spherical wrist."""
-        return not isinstance(derive_geometry(model), str)
 
     @property
     def n_solutions(self) -> int:
@@ -383,17 +361,19 @@ class AnalyticIk:
 
         Validity is decided on the (N, 8, 6) base values (the smallest equivalent >= lower) and the
         per-slot shifts of the joints whose range exceeds 2π, so only the output itself is (N, B, 6).
-        Values within LIMIT_SLACK above a limit are set onto it.
+        Limits are inclusive with LIMIT_TOLERANCE: values within it beyond a limit are set onto it.
         """
         lo, hi = self._lower, self._upper
         n = raw.shape[0]
-        base = raw - lo
+        floor_value = lo - LIMIT_TOLERANCE
+        base = raw - floor_value
         base -= TWO_PI * np.floor(base * (1.0 / TWO_PI))  # in [0, 2π) (np.mod is several times slower)
-        base += lo  # in [lo, lo + 2π); NaN stays NaN
+        base += floor_value  # in [lo - tol, lo - tol + 2π); NaN stays NaN
+        np.maximum(base, lo, out=base)  # onto the lower limit from within the tolerance (NaN stays NaN)
         head = hi - base
         ok = None
         for j in self._single_joint_indices:  # explicit AND: np.all over a length-6 axis is slow
-            ok_j = head[..., j] >= -LIMIT_SLACK  # NaN compares False
+            ok_j = head[..., j] >= -LIMIT_TOLERANCE  # NaN compares False
             if (ok_j & (head[..., j] < 0)).any():
                 base[..., j] = np.where(ok_j & (head[..., j] < 0), hi[j], base[..., j])
             ok = ok_j if ok is None else ok & ok_j
@@ -401,11 +381,11 @@ class AnalyticIk:
             ok = ~np.isnan(base[..., 0])
         valid = np.broadcast_to(ok[:, :, None], (n, 8, self.n_slots_per_branch))
         for j, shift in self._multi_slot_shifts:
-            valid = valid & (shift <= head[..., j, None] + LIMIT_SLACK)
+            valid = valid & (shift <= head[..., j, None] + LIMIT_TOLERANCE)
         q = (base[:, :, None, :] + self._shifts).reshape(n, self.n_solutions, 6)
         for j, _ in self._multi_slot_shifts:
             qj = q[..., j]
-            near = (qj > hi[j]) & (qj <= hi[j] + LIMIT_SLACK)
+            near = (qj > hi[j]) & (qj <= hi[j] + LIMIT_TOLERANCE)
             if near.any():
                 q[..., j] = np.where(near, hi[j], qj)
         return q, valid.reshape(n, self.n_solutions)
@@ -530,12 +510,14 @@ class AnalyticIk:
                 continue
             base = []
             for (lo, _), v in zip(limits, sol):
-                b = lo + fmod(v - lo, TWO_PI)
-                base.append(b + TWO_PI if b < lo else b)
+                floor_value = lo - LIMIT_TOLERANCE
+                b = floor_value + fmod(v - floor_value, TWO_PI)
+                b = b + TWO_PI if b < floor_value else b
+                base.append(b if b >= lo else lo)
             base_ok = True
             for j in single:
                 if base[j] > upper[j]:
-                    if base[j] > upper[j] + LIMIT_SLACK:
+                    if base[j] > upper[j] + LIMIT_TOLERANCE:
                         base_ok = False
                     else:
                         base[j] = upper[j]
@@ -545,7 +527,7 @@ class AnalyticIk:
                 for j in multi:
                     v = row[j] + shift[j]
                     if v > upper[j]:
-                        if v > upper[j] + LIMIT_SLACK:
+                        if v > upper[j] + LIMIT_TOLERANCE:
                             ok = False
                         else:
                             v = upper[j]
@@ -571,18 +553,21 @@ class AnalyticIk:
             chosen = []
             for (lo, hi, multi, sj), v in zip(joints, sol):
                 if not (lo <= v <= hi) or multi:
-                    v = lo + fmod(v - lo, TWO_PI)
-                    if v < lo:
+                    floor_value = lo - LIMIT_TOLERANCE
+                    v = floor_value + fmod(v - floor_value, TWO_PI)
+                    if v < floor_value:
                         v += TWO_PI
+                    if v < lo:
+                        v = lo
                     if v > hi:
-                        if v > hi + LIMIT_SLACK:
+                        if v > hi + LIMIT_TOLERANCE:
                             break
                         v = hi
                     elif multi:
                         # candidates v + 2πk <= hi; take the one nearest to the seed
                         k = floor((sj - v) / TWO_PI + 0.5)
                         if k > 0:
-                            kmax = floor((hi + LIMIT_SLACK - v) / TWO_PI)
+                            kmax = floor((hi + LIMIT_TOLERANCE - v) / TWO_PI)
                             v = min(v + (k if k < kmax else kmax) * TWO_PI, hi)
                 dv = v - sj
                 total += dv * dv

@@ -34,11 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import InvalidInput, UnreachablePose
-from industrial_motion.model.kinematics.fk import fk, jnt_array
+from industrial_motion.model.kinematics.fk import fk
+from industrial_motion.model.kinematics.kdl import jnt_array, kdl_frame
 from industrial_motion.model.kinematics.jacobian import jacobian
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics.pose import check_pose, pose_error
-from industrial_motion.model.robot import kdl_frame
+from industrial_motion.model.limits import LIMIT_TOLERANCE
 
 #: Default time budget of one IK call, s (TRAC-IK / MoveIt default is 5 ms).
 DEFAULT_TIMEOUT = 0.005
@@ -54,8 +55,6 @@ KDL_EPS_FRACTION = 0.1
 LMA_ROTATION_WEIGHT = 0.01
 #: Joint increment (rad) below which one LMA attempt stops (KDL's default eps_joints).
 LMA_EPS_JOINTS = 1e-15
-#: Joint values within this of a limit (rad) count as within it (KDL clamps exactly to the limit).
-LIMIT_SLACK = 1e-12
 
 #: "lma_polish": LMA to the coarse tolerance, then Gauss-Newton polish (quadratic convergence
 #: from a nearby start); "nr_jl" is polished the same way from where NR_JL stops.
@@ -137,12 +136,12 @@ class KdlIk:
         lower, upper = self.model.lower, self.model.upper
         out = q.copy()
         for i in range(len(q)):
-            if out[i] < lower[i] - LIMIT_SLACK or out[i] > upper[i] + LIMIT_SLACK:
+            if out[i] < lower[i] - LIMIT_TOLERANCE or out[i] > upper[i] + LIMIT_TOLERANCE:
                 if not self._revolute[i]:
                     return None
-                k = math.ceil((lower[i] - LIMIT_SLACK - out[i]) / self._two_pi)
+                k = math.ceil((lower[i] - LIMIT_TOLERANCE - out[i]) / self._two_pi)
                 candidate = out[i] + k * self._two_pi
-                if candidate > upper[i] + LIMIT_SLACK:
+                if candidate > upper[i] + LIMIT_TOLERANCE:
                     return None
                 out[i] = candidate
         return np.clip(out, lower, upper)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from industrial_motion.model.kinematics.fk import check_configurations, fk_tables, joint_axes, joint_axes_batch
+from industrial_motion.model.kinematics.fk import check_configurations, joint_axes, joint_axes_batch
 
 #: Smallest singular value of J (units mixed m/rad, dimensionless in practice) below which a
 #: configuration is called singular.
@@ -88,7 +88,7 @@ def jacobian_batch(model, Q) -> np.ndarray:
 def jacobian(model, q) -> np.ndarray:
     """(6, n) geometric Jacobian of one configuration q (n,) rad, at the tip, base frame, rows [v; w]."""
     axes, origins, tip = joint_axes(model, q)
-    revolute = fk_tables(model).folded_stack.revolute
+    revolute = model.fk_tables.folded_stack.revolute
     jac = np.empty((6, model.n_joints))
     ax, ay, az = axes.T
     lx, ly, lz = (tip - origins).T
@@ -139,14 +139,8 @@ class _Structure:
     axis4_parallel_arm: bool
 
 
-_STRUCTURES = {}
-
-
-def _structure(model):
-    """The model's _Structure, or None if no pattern applies (cached per model)."""
-    entry = _STRUCTURES.get(id(model))
-    if entry is not None and entry[0] is model:
-        return entry[1]
+def singularity_structure(model):
+    """The model's singularity _Structure, or None if no pattern applies (derived once, at load)."""
     result = None
     if model.n_joints == 6 and all(j.type == "revolute" for j in model.chain_joints if j.index >= 0):
         u, o, _ = joint_axes(model, np.zeros(6))
@@ -163,7 +157,6 @@ def _structure(model):
             parallel4 = bool(np.linalg.norm(np.cross(u[1], u[3])) < INTERSECTION_TOLERANCE)
             if spherical or parallel4:
                 result = _Structure(spherical, parallel4 and not spherical)
-    _STRUCTURES[id(model)] = (model, result)
     return result
 
 
@@ -177,7 +170,7 @@ def singularity(model, q) -> SingularityReport:
     sv = np.linalg.svd(jacobian(model, q), compute_uv=False)
     kinds = set()
     wrist_sin = elbow_distance = shoulder_distance = None
-    structure = _structure(model)
+    structure = model.derived.singularity_structure
     if structure is not None:
         u, o, _ = joint_axes(model, q)
         wrist_sin = float(np.linalg.norm(np.cross(u[3], u[5])))
