@@ -20,6 +20,8 @@ of the timed waypoints (peak jerk, acceleration jump at knots); sampling through
 Run: ``cd /work/main && source deps/env.sh && python3 test/bench/timing_bench.py``
 """
 import logging
+import os
+import sys
 import time
 
 import numpy as np
@@ -27,15 +29,15 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
-from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
-from industrial_motion.model.kinematics import fk, solve_ik
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
-from industrial_motion.planning.joint_path import joint_path
 from industrial_motion.model.robot import load_robot, robot_paths
 from industrial_motion.timing.spline import CubicSpline, LinearInterpolation, QuinticSegments, QuinticSpline
 from industrial_motion.timing.constraints import CartesianConstraint
 from industrial_motion.timing.topp import time_parameterize
 from industrial_motion.timing.trajectory import check_limits, sample_at_period
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "unit"))
+from fixtures import irb120_circ, irb120_lin  # noqa: E402
 
 PERIOD = 1e-3  # s, servo period
 RANDOM_PATHS = 100
@@ -96,30 +98,9 @@ def compare(name, q, model):
     return name, ours, ta_def, ta_ca
 
 
-def lin_case(model):
-    q_seed = np.array([0.3, 0.2, 0.3, 0.1, 0.8, 0.2])
-    start = fk(model, q_seed)
-    start[:3, 3] = [0.35, 0.25, 0.40]
-    q0 = solve_ik(model, start, q_seed)
-    goal = start.copy()
-    goal[:3, 3] += [0.0, -0.5, 0.0]
-    return joint_path(model, line_waypoints(start, goal, max_step=0.005), q0)
-
-
-def circ_case(model):
-    q_seed = np.array([0.0, 0.2, 0.3, 0.0, 0.9, 0.0])
-    start = fk(model, q_seed)
-    start[:3, 3] = [0.40, 0.15, 0.35]
-    q0 = solve_ik(model, start, q_seed)
-    centre = np.array([0.40, 0.0, 0.35])
-    return joint_path(model, arc_waypoints(start, centre=centre, axis=np.array([0, 0, -1.0]), angle=np.pi,
-                                           max_step=0.005), q0)
-
-
 def ompl_case(model):
     from industrial_motion.planning.collision import CollisionScene
     from industrial_motion.planning.ompl_planner import OmplPlanner
-    import os
     scene_path = os.path.join(os.path.dirname(robot_paths()[1]), "scene.yaml")
     scene = CollisionScene.from_config(model, scene_path=scene_path)
     planner = OmplPlanner(scene)
@@ -159,8 +140,8 @@ def main():
     model = load_robot(*robot_paths())
     print(f"robot {model.name}: max_velocity {np.round(model.max_velocity, 3)} rad/s, "
           f"max_acceleration {np.round(model.max_acceleration, 2)} rad/s^2; sampled at {1 / PERIOD:.0f} Hz")
-    lin = lin_case(model)
-    circ = circ_case(model)
+    lin, _, _ = irb120_lin(model)
+    circ, _ = irb120_circ(model)
     ompl_w, ompl_result = ompl_case(model)
     print(f"LIN 500 mm: {lin.positions.shape[0]} joint waypoints; CIRC 180° r=0.15 m: {circ.positions.shape[0]}; "
           f"OMPL {ompl_result.planner}: {ompl_result.waypoints.shape[0]} vertices -> 10 waypoints")

@@ -289,7 +289,7 @@ def test_circ_rejects_bad_mode_arguments():
         arc_waypoints(a, b, max_step=0.001, centre=[0, np.nan, 0])
 
 
-@settings(max_examples=300, deadline=None, derandomize=True)
+@settings(max_examples=300, deadline=None)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9), st.floats(0.0005, 0.05))
 def test_circ_random_three_points_every_point_on_the_circumcircle(xs, step):
     p1, p2, p3 = np.reshape(xs, (3, 3))

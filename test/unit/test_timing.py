@@ -321,16 +321,8 @@ def robot():
 @pytest.fixture(scope="module")
 def lin(robot):
     """A 500 mm LIN of the IRB 120 along -y at x = 0.35 m, z = 0.40 m (joint path of path.py)."""
-    from industrial_motion.planning.cartesian import line_waypoints
-    from industrial_motion.model.kinematics import fk, solve_ik
-    from industrial_motion.planning.joint_path import joint_path
-    q_seed = np.array([0.3, 0.2, 0.3, 0.1, 0.8, 0.2])
-    start = fk(robot, q_seed)
-    start[:3, 3] = [0.35, 0.25, 0.40]
-    q0 = solve_ik(robot, start, q_seed)
-    goal = start.copy()
-    goal[:3, 3] += [0.0, -0.5, 0.0]
-    return joint_path(robot, line_waypoints(start, goal, max_step=0.005), q0), start, goal
+    from fixtures import irb120_lin
+    return irb120_lin(robot)
 
 
 def tcp_twist(robot, samples):
@@ -353,16 +345,9 @@ def test_lin_cruises_at_exactly_the_commanded_speed(robot, lin, v):
 
 
 def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
-    from industrial_motion.planning.cartesian import arc_waypoints
-    from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
-    from industrial_motion.planning.joint_path import joint_path
-    q_seed = np.array([0.0, 0.2, 0.3, 0.0, 0.9, 0.0])
-    start = fk(robot, q_seed)
-    start[:3, 3] = [0.40, 0.15, 0.35]
-    q0 = solve_ik(robot, start, q_seed)
-    centre = np.array([0.40, 0.0, 0.35])
-    jp = joint_path(robot, arc_waypoints(start, centre=centre, axis=np.array([0, 0, -1.0]), angle=np.pi,
-                                         max_step=0.005), q0)
+    from fixtures import CIRC_CENTRE as centre, irb120_circ
+    from industrial_motion.model.kinematics import fk_batch
+    jp, _ = irb120_circ(robot)
     v = 0.3
     tp = time_parameterize(jp.positions, robot, cartesian=CartesianConstraint.from_joint_path(
         jp, v, robot.cartesian_limits))
