@@ -27,7 +27,6 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "src"))
 
 from industrial_motion.model.kinematics import fk_batch  # noqa: E402
-from industrial_motion.model.kinematics.ik_analytic import AnalyticIk  # noqa: E402
 from industrial_motion.model.kinematics.ik_kdl import KdlIk  # noqa: E402
 from industrial_motion.model.kinematics.pose import pose_errors  # noqa: E402
 from industrial_motion.model.robot import load_robot, robot_paths  # noqa: E402

@@ -276,7 +276,7 @@ def test_stl_mesh_collision_geometry_matches_the_equivalent_box(tmp_path, binary
     path = tmp_path / "cube.stl"
     _cube_stl(path, 0.05, binary)
     vertices, triangles = load_stl(str(path), (2.0, 2.0, 2.0))
-    assert vertices.shape == (36, 3) and triangles.shape == (12, 3) and abs(np.max(np.abs(vertices)) - 0.1) < 1e-7
+    assert vertices.shape == (8, 3) and triangles.shape == (12, 3) and abs(np.max(np.abs(vertices)) - 0.1) < 1e-7
     fake = SimpleNamespace(link_names=("a",), collision={"a": (Shape("mesh", (1.0, 1.0, 1.0), np.eye(4), None,
                                                                       str(path)),)})
     shapes, _ = robot_collision_shapes(fake)

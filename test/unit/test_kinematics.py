@@ -26,7 +26,7 @@ from industrial_motion.model.kinematics import (
 from industrial_motion.model.kinematics.fk import STACKED_BATCH_MAX, joint_axes_batch
 from industrial_motion.model.kinematics.kdl import jacobian_kdl, link_poses_kdl
 from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, NotOrthoParallel
-from industrial_motion.model.kinematics.ik_kdl import KdlIk, solve_kdl
+from industrial_motion.model.kinematics.ik_kdl import KdlIk
 from industrial_motion.model.kinematics.pose import pose_errors
 from industrial_motion.model.robot import load_robot, robot_paths
 
@@ -437,8 +437,8 @@ def test_pose_reachable_only_outside_limits_is_unreachable_for_every_solver(mode
     with pytest.raises(UnreachablePose):
         solve_ik(model, pose, model.mid_limits(), timeout=0.02)
     for solver in ("nr_jl", "lma"):
-        with pytest.raises(UnreachablePose, match="no solution within joint limits"):
-            solve_kdl(model, pose, model.mid_limits(), solver=solver, timeout=0.02)
+        result = KdlIk(model, solver).solve(pose, model.mid_limits(), timeout=0.02)
+        assert result.q is None and not result.success and result.attempts >= 1
 
 
 def test_analytic_limit_failure_says_limits_and_distance_zero(analytic_model):

@@ -105,20 +105,3 @@ class JointLimits:
         js = acceleration_scaling if jerk_scaling is None else jerk_scaling
         return JointLimits(self.max_velocity * velocity_scaling, self.max_acceleration * acceleration_scaling,
                            self.lower, self.upper, self.joint_names, self.max_jerk * js)
-
-    def position_violation(self, q, tolerance: float = LIMIT_TOLERANCE):
-        """First joint of ``q`` ((n,) rad) outside [lower - tol, upper + tol], or None.
-
-        Returns
-        -------
-        (int, str) or None
-            Joint index and ``"lower"`` / ``"upper"``.
-        """
-        q = np.asarray(q, dtype=float)
-        below = q < self.lower - tolerance
-        above = q > self.upper + tolerance
-        if np.any(below):
-            return int(np.argmax(below)), "lower"
-        if np.any(above):
-            return int(np.argmax(above)), "upper"
-        return None

@@ -14,8 +14,6 @@ Every pair is first tested with bounding spheres in numpy (vectorised over confi
 only for pairs whose spheres overlap, which is exact because a pair whose spheres are apart cannot collide.
 """
 import os
-import re
-import struct
 import threading
 from dataclasses import dataclass, field
 from typing import Optional
@@ -23,9 +21,9 @@ from typing import Optional
 import fcl
 import numpy as np
 import yaml
-from scipy.spatial.transform import Rotation
 
 from industrial_motion.errors import InvalidInput, RobotModelError
+from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import link_poses_batch
 from industrial_motion.model.robot import resolve_mesh_path
 from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, default_acm_path
@@ -40,7 +38,7 @@ SHAPES = ("box", "cylinder", "sphere")
 
 def _pose_from_quaternion(position, quaternion):
     m = np.eye(4)
-    m[:3, :3] = Rotation.from_quat(quaternion).as_matrix()  # (x, y, z, w)
+    m[:3, :3] = rotations.matrix_from_quaternion(quaternion)  # (x, y, z, w)
     m[:3, 3] = position
     return m
 
@@ -152,19 +150,11 @@ class Obstacle:
 
 
 def load_stl(path, scale=(1.0, 1.0, 1.0)):
-    """Read a binary or ASCII STL file -> vertices (3T, 3) m, triangles (T, 3) int."""
-    with open(path, "rb") as stream:
-        data = stream.read()
-    count = struct.unpack_from("<I", data, 80)[0] if len(data) >= 84 else -1
-    if len(data) == 84 + 50 * count:
-        rec = np.frombuffer(data, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]),
-                            count=count, offset=84)
-        vertices = rec["v"].reshape(-1, 3).astype(float)
-    else:
-        numbers = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data)
-        vertices = np.array(numbers, dtype=float).reshape(-1, 3)
-    vertices = vertices * np.asarray(scale, dtype=float)
-    return vertices, np.arange(len(vertices)).reshape(-1, 3)
+    """Read a binary or ASCII STL file (trimesh) -> vertices (V, 3) m, scaled per axis, triangles (T, 3) int."""
+    import trimesh  # seconds to import on a loaded machine: only when a mesh is loaded
+
+    mesh = trimesh.load(path, file_type="stl", force="mesh")
+    return np.asarray(mesh.vertices, dtype=float) * np.asarray(scale, dtype=float), np.asarray(mesh.faces, dtype=int)
 
 
 def robot_collision_shapes(model, urdf_dir=None):

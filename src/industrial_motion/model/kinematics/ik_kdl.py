@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from industrial_motion.errors import InvalidInput, UnreachablePose
+from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics.fk import fk
 from industrial_motion.model.kinematics.kdl import jnt_array, kdl_frame
 from industrial_motion.model.kinematics.jacobian import jacobian
@@ -220,17 +220,3 @@ class KdlIk:
             if rng is None:
                 rng = np.random.default_rng(random_seed)
             guess = rng.uniform(self.model.lower, self.model.upper)
-
-
-def solve_kdl(model, base_M_tip, seed, solver="nr_jl", timeout=DEFAULT_TIMEOUT,
-              position_tolerance=DEFAULT_POSITION_TOLERANCE, orientation_tolerance=DEFAULT_ORIENTATION_TOLERANCE):
-    """One KDL IK solution (n,) rad; raises UnreachablePose when none is found within the budget."""
-    result = KdlIk(model, solver, position_tolerance, orientation_tolerance).solve(base_M_tip, seed, timeout)
-    if result.q is None:
-        raise UnreachablePose(
-            f"KDL {solver} found no solution within joint limits in {result.attempts} attempts "
-            f"({result.elapsed * 1e3:.1f} ms, budget {timeout * 1e3:.1f} ms); best error "
-            f"{result.position_error:.3g} m / {result.orientation_error:.3g} rad, tolerance "
-            f"{position_tolerance:g} m / {orientation_tolerance:g} rad"
-        )
-    return result.q
