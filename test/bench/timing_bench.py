@@ -6,7 +6,7 @@ RRTConnect PTP path resampled to 10 waypoints around the obstacles of config/sce
 seeded random 6-joint paths (4-12 waypoints). On each, the same geometric path (not-a-knot cubic
 spline through the waypoints, parameterised by joint arc length) is timed by
 
-* ours: industrial_motion.timing.topp.time_parameterize (joint limits only, so the three agree on the problem);
+* ours: industrial_motion.timing.parameterize.time_parameterize (joint limits only, so the three agree on the problem);
 * TOPP-RA (toppra 0.6.10) with its default gridpoints and default parametrizer (spline);
 * TOPP-RA with ParametrizeConstAccel.
 
@@ -34,7 +34,7 @@ from industrial_motion.planning.joint_path import joint_path
 from industrial_motion.model.robot import load_robot, robot_paths
 from industrial_motion.timing.spline import CubicSpline, LinearInterpolation, QuinticSegments, QuinticSpline
 from industrial_motion.timing.constraints import CartesianConstraint
-from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import check_limits, sample_at_period
 
 PERIOD = 1e-3  # s, servo period

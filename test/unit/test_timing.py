@@ -15,7 +15,7 @@ from industrial_motion.timing.constraints import CartesianConstraint
 from industrial_motion.timing.grid import BoundaryStateOffPath, UnreachableSpeed
 from industrial_motion.timing.path import GeometricPath
 from industrial_motion.timing.stop import stop_along_path
-from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL, check_limits, sample_at_period
 
 PERIOD = 1e-3  # s
@@ -72,6 +72,9 @@ def random_path(seed, k=None, n=6):
 @example(seed=640978536, k=8, n=2, vscale=0.05, ascale=1.0, lim_seed=380)
 # a speed ratio at its limit on both ends of an interval and peaking at τ ≈ 0.885 between them
 @example(seed=30, k=7, n=5, vscale=1.0, ascale=1.0, lim_seed=0)
+# a stop whose braking tightening did not converge ("path speed 0.440364 rad/s at s = 1.326 rad
+# exceeds the largest feasible 0.439692")
+@example(seed=21413, k=9, n=1, vscale=0.453125, ascale=0.453125, lim_seed=366)
 @given(seed=st.integers(0, 2 ** 31 - 1), k=st.integers(2, 9), n=st.integers(1, 6),
        vscale=st.floats(0.05, 1.0), ascale=st.floats(0.05, 1.0),
        lim_seed=st.integers(0, 1000))
@@ -338,10 +341,10 @@ def tcp_twist(robot, samples):
     return np.einsum("kij,kj->ki", jacobian_batch(robot, samples.positions), samples.velocities)
 
 
-@pytest.mark.parametrize("v", [0.2, 0.5, 1.0])
+@pytest.mark.parametrize("v", [0.1, 0.25, 0.5, 1.0])
 def test_lin_cruises_at_exactly_the_commanded_speed(robot, lin, v):
     jp, _, _ = lin
-    cart = CartesianConstraint.from_limits(jp.s, v, robot.cartesian_limits, jp.angle)
+    cart = CartesianConstraint.from_joint_path(jp, v, robot.cartesian_limits, robot)
     tp = time_parameterize(jp.positions, robot, cartesian=cart)
     s = assert_within_limits(tp.trajectory, robot.max_velocity, robot.max_acceleration)
     speed = np.linalg.norm(tcp_twist(robot, s)[:, :3], axis=1)
@@ -352,7 +355,9 @@ def test_lin_cruises_at_exactly_the_commanded_speed(robot, lin, v):
     assert tp.duration >= 0.5 / v
 
 
-def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
+# (at 1.0 m/s the joint limits bind on this 0.15 m radius arc, so the TCP cannot cruise at v there)
+@pytest.mark.parametrize("v", [0.1, 0.25, 0.5])
+def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot, v):
     from industrial_motion.planning.cartesian import arc_waypoints
     from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
     from industrial_motion.planning.joint_path import joint_path
@@ -363,9 +368,8 @@ def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
     centre = np.array([0.40, 0.0, 0.35])
     jp = joint_path(robot, arc_waypoints(start, centre=centre, axis=np.array([0, 0, -1.0]), angle=np.pi,
                                          max_step=0.005), q0)
-    v = 0.3
     tp = time_parameterize(jp.positions, robot, cartesian=CartesianConstraint.from_joint_path(
-        jp, v, robot.cartesian_limits))
+        jp, v, robot.cartesian_limits, robot))
     s = assert_within_limits(tp.trajectory, robot.max_velocity, robot.max_acceleration)
     speed = np.linalg.norm(tcp_twist(robot, s)[:, :3], axis=1)
     assert speed.max() <= v * (1 + 1e-3)

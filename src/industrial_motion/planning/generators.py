@@ -30,7 +30,7 @@ from industrial_motion.planning.ompl_planner import DEFAULT_PLANNER, OmplPlanner
 from industrial_motion.planning.joint_path import joint_path
 from industrial_motion.timing.spline import validate_scaling
 from industrial_motion.timing.constraints import CartesianConstraint
-from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import JointTrajectory, sample_at_period
 
 
@@ -283,7 +283,7 @@ class _CartesianGenerator(TrajectoryGenerator):
         speed = float(request.tcp_speed) or self.config.default_tcp_speed
         cart = self._cartesian_path(request, info)
         jp = joint_path(self.model, cart, info.start_position, self.scene)
-        constraint = CartesianConstraint.from_limits(jp.s, speed, self.model.cartesian_limits, jp.angle)
+        constraint = CartesianConstraint.from_joint_path(jp, speed, self.model.cartesian_limits, self.model)
         detail = (f"{len(jp.positions)} waypoints ({jp.inserted} inserted), path {jp.length:.4f} m, "
                   f"max TCP deviation {jp.max_position_deviation * 1e3:.4f} mm")
         return jp.positions, constraint, jp.poses, detail

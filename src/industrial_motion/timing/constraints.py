@@ -14,7 +14,11 @@ import scipy.interpolate
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model import rotations
+from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.timing.trajectory import as_finite_array, as_positive_limits
+
+#: Path step of the central difference of the TCP velocity along the path, rad (error ~1e-10 relative).
+TWIST_STEP = 1e-5
 
 
 @dataclass(frozen=True)
@@ -118,9 +122,13 @@ class CartesianConstraint(PathConstraint):
     * TCP path acceleration (rate of change of TCP speed, as Pilz's trapezoidal LIN profile)
       ``-max_trans_dec ≤ σ'(s) s̈ + σ''(s) ṡ² ≤ max_trans_acc``.
 
-    ``σ(s)`` (TCP path length) and ``θ(s)`` (cumulative rotation angle) are C2 cubic splines through
-    their values at the joint waypoints, so the module works on plain arrays; the centripetal
-    acceleration of a CIRC is left to the joint acceleration limits.
+    With ``model`` (the planner's way), ``σ'(s) = |J_v(q(s)) q'(s)|`` and ``θ'(s) = |J_ω(q(s)) q'(s)|``
+    are the true TCP speed and rotation speed per unit path speed of the timed joint path (the
+    geometric Jacobian), so the cruise is at the commanded speed exactly. Without it, ``σ(s)`` (TCP
+    path length) and ``θ(s)`` (cumulative rotation angle) are estimated by C2 cubic splines through
+    their values at the joint waypoints (plain arrays; the estimate is off by up to a few 0.1 %
+    between waypoints). The centripetal acceleration of a CIRC is left to the joint acceleration
+    limits.
 
     Parameters
     ----------
@@ -131,6 +139,7 @@ class CartesianConstraint(PathConstraint):
     max_rot_vel : float, rad/s, > 0
     rotation_angle : (K,) array, rad, optional — cumulative TCP rotation angle at each waypoint
         (no rotation limit when omitted)
+    model : RobotModel, optional — evaluate the TCP twist along the path with its Jacobian
 
     Raises
     ------
@@ -141,7 +150,7 @@ class CartesianConstraint(PathConstraint):
     name = "Cartesian"
 
     def __init__(self, tcp_path_length, max_speed, max_trans_vel, max_trans_acc, max_trans_dec,
-                 max_rot_vel, rotation_angle=None):
+                 max_rot_vel, rotation_angle=None, model=None):
         self.tcp_path_length = as_finite_array("tcp_path_length", tcp_path_length, shape=(None,))
         if np.any(np.diff(self.tcp_path_length) < 0.0):
             i = int(np.argmax(np.diff(self.tcp_path_length) < 0.0))
@@ -157,20 +166,23 @@ class CartesianConstraint(PathConstraint):
             if not (np.isfinite(value) and value > 0.0):
                 raise InvalidInput(f"{key} = {value} must be a finite value > 0")
             setattr(self, key, value)
+        self.model = model
         self._bound_to = None
+        self._twist_at = (None, None)
 
     @classmethod
-    def from_limits(cls, tcp_path_length, max_speed, cartesian_limits, rotation_angle=None):
+    def from_limits(cls, tcp_path_length, max_speed, cartesian_limits, rotation_angle=None, model=None):
         """Build from a ``robot.CartesianLimits`` (max_trans_vel, max_trans_acc, max_trans_dec,
         max_rot_vel)."""
         c = cartesian_limits
         return cls(tcp_path_length, max_speed, c.max_trans_vel, c.max_trans_acc, c.max_trans_dec,
-                   c.max_rot_vel, rotation_angle)
+                   c.max_rot_vel, rotation_angle, model)
 
     @classmethod
-    def from_joint_path(cls, joint_path, max_speed, cartesian_limits):
-        """Build from a ``path.JointPath`` of a LIN / CIRC (its ``s`` (K,) m and ``angle`` (K,) rad)."""
-        return cls.from_limits(joint_path.s, max_speed, cartesian_limits, joint_path.angle)
+    def from_joint_path(cls, joint_path, max_speed, cartesian_limits, model=None):
+        """Build from a ``path.JointPath`` of a LIN / CIRC (its ``s`` (K,) m and ``angle`` (K,) rad);
+        with ``model`` (RobotModel) the limits use the true TCP twist along the path."""
+        return cls.from_limits(joint_path.s, max_speed, cartesian_limits, joint_path.angle, model)
 
     @classmethod
     def from_poses(cls, base_M_tcp, max_speed, cartesian_limits):
@@ -202,17 +214,47 @@ class CartesianConstraint(PathConstraint):
             self._bound_to = path
         return self._cache
 
+    def _twist(self, path, s):
+        """True TCP twist per unit path speed at ``s`` ((P,) rad): linear ``J_v q'`` (P, 3) m/rad,
+        its derivative along the path ``d(J_v q')/ds`` (P, 3) m/rad² (central difference of step
+        ``TWIST_STEP``), angular ``J_w q'`` (P, 3) rad/rad. Cached for the last ``s``."""
+        if self._twist_at[0] is s:
+            return self._twist_at[1]
+        base = getattr(path, "base", path)
+        h = TWIST_STEP
+        pts = np.concatenate([s, np.clip(s - h, 0.0, base.length), np.clip(s + h, 0.0, base.length)])
+        jac = jacobian_batch(self.model, base(pts, 0))
+        twist = np.einsum("pij,pj->pi", jac, base(pts, 1))
+        p = s.shape[0]
+        lo, hi = pts[p:2 * p], pts[2 * p:]
+        dv = (twist[2 * p:, :3] - twist[p:2 * p, :3]) / np.where(hi > lo, hi - lo, 1.0)[:, None]
+        out = (twist[:p, :3], dv, twist[:p, 3:])
+        self._twist_at = (s, out)
+        return out
+
+    def _sigma_derivatives(self, path, s):
+        """σ'(s) (P,) m/rad, σ''(s) (P,) m/rad², θ'(s) (P,) rad/rad or None: of the true TCP motion
+        with a model, else of the splines through the waypoint values."""
+        if self.model is not None:
+            v, dv, w = self._twist(path, s)
+            speed = np.linalg.norm(v, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dspeed = np.where(speed > 0.0, np.einsum("pi,pi->p", v, dv) / speed, np.linalg.norm(dv, axis=1))
+            return speed, dspeed, (None if self.rotation_angle is None else np.linalg.norm(w, axis=1))
+        dsigma, ddsigma, dtheta = self._splines(path)
+        return dsigma(s), ddsigma(s), None if dtheta is None else dtheta(s)
+
     def speed_terms(self, path, s):
-        dsigma, _, dtheta = self._splines(path)
-        terms = [(dsigma(s) / self.speed_limit) ** 2]
+        dsigma, _, dtheta = self._sigma_derivatives(path, s)
+        terms = [(dsigma / self.speed_limit) ** 2]
         if dtheta is not None:
-            terms.append((dtheta(s) / self.max_rot_vel) ** 2)
+            terms.append((dtheta / self.max_rot_vel) ** 2)
         return np.stack(terms, axis=1)
 
     def rows(self, path, s):
-        dsigma, ddsigma, _ = self._splines(path)
-        a = dsigma(s)[:, None]
-        b = ddsigma(s)[:, None]
+        dsigma, ddsigma, _ = self._sigma_derivatives(path, s)
+        a = dsigma[:, None]
+        b = ddsigma[:, None]
         return ConstraintRows(a, b, np.full_like(a, -self.max_trans_dec), np.full_like(a, self.max_trans_acc))
 
     def scaled(self, velocity_scaling, acceleration_scaling):
@@ -220,10 +262,9 @@ class CartesianConstraint(PathConstraint):
                                   self.max_trans_vel * velocity_scaling,
                                   self.max_trans_acc * acceleration_scaling,
                                   self.max_trans_dec * acceleration_scaling,
-                                  self.max_rot_vel * velocity_scaling, self.rotation_angle)
+                                  self.max_rot_vel * velocity_scaling, self.rotation_angle, self.model)
         return out
 
     def tcp_speed(self, path, s, sd):
         """TCP speed σ'(s) ṡ (m/s) at path points ``s`` with path speeds ``sd`` (for checks)."""
-        dsigma, _, _ = self._splines(path)
-        return np.abs(dsigma(s)) * sd
+        return np.abs(self._sigma_derivatives(path, s)[0]) * sd

@@ -258,8 +258,7 @@ def _point_ratios(path, constraints, grid, x, u, idx, tau):
 
 
 def interval_ratio(path, constraints, grid, x, u, intervals=None):
-    """Worst ratio (N,) of constraint value to limit inside every interval (or (I,) for the
-    interval indices ``intervals``).
+    """Worst ratio of constraint value to limit inside every interval, and the tightening target.
 
     Checked at ``VERIFY_POINTS`` uniform interior points and, for every limit that comes within
     ``REFINE_THRESHOLD`` of its bound, at the vertex of the parabola through its ratios at
@@ -267,23 +266,43 @@ def interval_ratio(path, constraints, grid, x, u, intervals=None):
     uniform points, each refined by local parabola fits of half-widths ``VERTEX_REFINE_STEPS``: on a cubic
     path spline inside one spline piece, ``q'(s) u + q''(s) x(s)`` is exactly quadratic in τ, so the
     first vertex is its maximum; the speed ratios ``|q'_j(s)| sqrt(x(s)) / v_j`` are smooth, and
-    the refinement lands on their peak."""
+    the refinement lands on their peak.
+
+    Returns
+    -------
+    (N, 2) array (or (I, 2) for the interval indices ``intervals``): column 0 the worst ratio
+    ``p``; column 1, over the limits with ``p > 1``, the smallest ``c / p`` where ``c`` is the
+    limit's largest ratio at the collocation points (τ = 0, ½, 1), 1 where no limit is exceeded: the
+    scale at which the collocation rows bind where the peak would, for limits that peak between them.
+    """
     chosen = np.arange(grid.shape[0] - 1) if intervals is None else np.asarray(intervals)
     n_int = chosen.shape[0]
     base_tau = np.concatenate([[0.0, 0.5, 1.0], np.arange(1, VERIFY_POINTS + 1) / (VERIFY_POINTS + 1.0)])
     points = base_tau.shape[0]
     ratios = _point_ratios(path, constraints, grid, x, u, np.repeat(chosen, points),
                            np.tile(base_tau, n_int)).reshape(n_int, points, -1)
-    worst = ratios.max(axis=(1, 2), initial=0.0)
-    if ratios.shape[2] == 0:
-        return worst
-    near = ratios.max(axis=1) > REFINE_THRESHOLD  # (N, K): limits worth locating the peak of
+    peaks = ratios.max(axis=1)  # (N, K): worst ratio of every limit
+    near = peaks > REFINE_THRESHOLD  # limits worth locating the peak of
     interval, limit = np.nonzero(near)
-    if interval.size == 0:
-        return worst
-    # |value| / limit at τ = 0, ½, 1; where the value keeps its sign this is the same parabola
-    f = ratios[interval, :3, limit]
+    if interval.size:
+        np.maximum.at(peaks, (interval, limit), _refined_peaks(path, constraints, grid, x, u, chosen,
+                                                                  interval, limit, ratios[interval, :3, limit]))
+    out = np.ones((n_int, 2))
+    out[:, 0] = peaks.max(axis=1, initial=0.0)
+    over = peaks > 1.0
+    if over.any():
+        with np.errstate(invalid="ignore", divide="ignore"):
+            target = np.where(over, ratios[:, :3, :].max(axis=1) / np.where(over, peaks, 1.0), 1.0)
+        out[:, 1] = target.min(axis=1)
+    return out
+
+
+def _refined_peaks(path, constraints, grid, x, u, chosen, interval, limit, f):
+    """Peak ratio of each (interval, limit) pair (flat (M,) arrays) from its ratios ``f`` (M, 3) at
+    τ = 0, ½, 1: parabola vertex, a finer scan where the parabola has no maximum inside, and local
+    parabola refinements (see :func:`interval_ratio`)."""
     vertex = _parabola_vertex(f[:, 0], f[:, 1], f[:, 2], np.zeros(interval.shape[0]), 0.5)
+    peak = np.zeros(interval.shape[0])
     # a speed ratio binding at both ends of an interval can dip between them and peak near one end:
     # where the parabola has no maximum inside, also refine from the best of a finer scan
     dip = np.nonzero(f[:, 0] - 2.0 * f[:, 1] + f[:, 2] >= 0.0)[0]
@@ -293,11 +312,10 @@ def interval_ratio(path, constraints, grid, x, u, intervals=None):
         vals = _point_ratios(path, constraints, grid, x, u, np.repeat(chosen[interval[dip]], k),
                              np.tile(scan, dip.shape[0]))
         vals = vals[np.arange(vals.shape[0]), np.repeat(limit[dip], k)].reshape(-1, k)
-        np.maximum.at(worst, interval[dip], vals.max(axis=1))
+        peak = np.concatenate([peak, vals.max(axis=1)])
         interval = np.concatenate([interval, interval[dip]])
         limit = np.concatenate([limit, limit[dip]])
         vertex = np.concatenate([vertex, scan[np.argmax(vals, axis=1)]])
-    peak = np.zeros(interval.shape[0])
     for h in VERTEX_REFINE_STEPS + (None,):
         if h is None:
             taus = vertex[:, None]
@@ -310,8 +328,12 @@ def interval_ratio(path, constraints, grid, x, u, intervals=None):
         peak = np.maximum(peak, vals.max(axis=1))
         if h is not None:
             vertex = _parabola_vertex(vals[:, 0], vals[:, 1], vals[:, 2], lo, h)
-    np.maximum.at(worst, interval, peak)
-    return worst
+    m = f.shape[0]
+    if peak.shape[0] > m:  # fold the scanned duplicates back onto their pairs
+        extra = peak[m:]
+        peak = peak[:m]
+        peak[dip] = np.maximum(peak[dip], extra)
+    return peak
 
 
 def _parabola_vertex(f0, f1, f2, start, h):

@@ -60,20 +60,32 @@ def stop_along_path(timed_path, t):
     try:
         solution = solve_brake(path, timed_path.constraints, grid, x_start=x0, scale=scale)
     except (UnreachableSpeed, TimingError):
-        if j + 2 >= grid0.shape[0]:
-            raise
-        # braking inside the partial interval is not verifiable: follow the motion to its next grid
-        # point (at most one grid interval), then brake from there in its controllable sets
-        x1 = float(timed_path.solution.x[j + 1])
-        rest = solve_brake(path, timed_path.constraints, grid0[j + 1:], x_start=x1,
-                           scale=scale0[j + 1:])
-        u0 = float(timed_path.solution.u[j])
-        head_grid = np.concatenate([[s0], rest.grid])
-        head_x = np.concatenate([[x0], rest.x])
-        head_u = np.concatenate([[u0], rest.u])
-        solution = GridSolution(head_grid, head_x, head_u, times_from(head_grid, head_x), rest.rounds,
-                                np.concatenate([[1.0], rest.scale]))
+        solution = _follow_then_brake(timed_path, j, s0, x0)
     return PathTrajectory(path, solution, t0=t)
+
+
+def _follow_then_brake(timed_path, j, s0, x0):
+    """Braking inside the partial interval ``j`` is not verifiable: follow the motion from ``s0``
+    (path speed² ``x0``) to its next grid point and brake from there in its controllable sets; where
+    that braking cannot be verified either, follow one more interval, and so on. The motion itself
+    ends at rest within its limits, so following it to its end is the last resort: never a failure."""
+    motion = timed_path.solution
+    grid0, n_points = motion.grid, motion.grid.shape[0]
+    for m in range(j + 1, n_points - 1):
+        try:
+            rest = solve_brake(timed_path.path, timed_path.constraints, grid0[m:], x_start=float(motion.x[m]),
+                               scale=motion.scale[m:])
+            break
+        except (UnreachableSpeed, TimingError):
+            continue
+    else:
+        m = n_points - 1
+        rest = GridSolution(grid0[m:], motion.x[m:], np.zeros(0), np.zeros(1), 0, np.ones(0))
+    grid = np.concatenate([[s0], grid0[j + 1:m], rest.grid])
+    x = np.concatenate([[x0], motion.x[j + 1:m], rest.x])
+    u = np.concatenate([motion.u[j:m], rest.u])
+    scale = np.concatenate([[1.0], motion.scale[j + 1:m], rest.scale])
+    return GridSolution(grid, x, u, times_from(grid, x), rest.rounds, scale)
 
 
 def _resting(traj, t, s):

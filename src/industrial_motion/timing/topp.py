@@ -11,7 +11,8 @@ algorithm):
 * TCP speed, rotation speed and TCP path acceleration along a LIN / CIRC
   (:class:`CartesianConstraint`).
 
-Algorithm (:func:`time_parameterize`): the path is cut into a grid ``s_0 < ... < s_N`` containing
+Algorithm (:func:`solve_fastest`, called by
+:func:`~industrial_motion.timing.parameterize.time_parameterize`): the path is cut into a grid ``s_0 < ... < s_N`` containing
 every waypoint; on each interval ``u`` is constant, so ``x`` is linear in ``s`` and ``s(t)`` is
 piecewise constant acceleration. A backward pass computes, for every grid point, the largest ``x``
 from which the end state is still reachable within the limits (the controllable set); a forward
@@ -39,28 +40,20 @@ message samples :meth:`TimedPath.sampled_waypoints` at its servo period instead.
 A stop (:func:`stop_along_path`) brakes maximally on the same grid with the same tightened limits,
 which keeps it inside the controllable sets of the motion it stops, so it is always feasible.
 """
-from dataclasses import dataclass
-from typing import Tuple
-
 import numpy as np
 
-from industrial_motion.errors import InvalidInput, TimingError
-from industrial_motion.timing.constraints import (JointAccelerationConstraint, JointVelocityConstraint,
-                                                  PathConstraint)
-from industrial_motion.timing.grid import (PIVOT_EPS, BoundaryStateOffPath, GridSolution, IntervalProblem,
-                                           UnreachableSpeed, envelope_mask, flat_rows, interval_ratio,
-                                           make_grid, point_speed_cap, times_from)
-from industrial_motion.timing.path import GeometricPath, chord_tangent
-from industrial_motion.timing.spline import validate_scaling
-from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajectory, PathTrajectory, as_finite_array,
-                                                 as_positive_limits, sample_at_period)
+from industrial_motion.errors import TimingError
+from industrial_motion.timing.grid import (PIVOT_EPS, GridSolution, IntervalProblem, UnreachableSpeed, envelope_mask,
+                                           flat_rows, interval_ratio, point_speed_cap, times_from)
+from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL
 
-#: Number of grid intervals over the whole path, about (each waypoint interval gets at least one).
-DEFAULT_GRID_INTERVALS = 250
 #: Exponent of the tightening step: scale ← scale / ratio**TIGHTEN_EXPONENT (dimensionless).
 TIGHTEN_EXPONENT = 3.0
+#: Smallest factor by which one round tightens an interval (a limit that vanishes at the collocation
+#: points would otherwise drive its interval's limits to zero).
+TIGHTEN_FLOOR = 0.5
 #: Maximum number of solve → verify → tighten rounds.
-MAX_TIGHTEN_ROUNDS = 8
+MAX_TIGHTEN_ROUNDS = 12
 #: Relative excess over a limit accepted by the verification (round-off level, far below the 1e-6
 #: of the sampled check).
 VERIFY_RTOL = 1e-10
@@ -68,8 +61,6 @@ VERIFY_RTOL = 1e-10
 TIGHTEN_MARGIN = 1e-9
 #: Relative tolerance on a requested boundary speed above the largest feasible one.
 SPEED_RTOL = 1e-9
-#: Largest angle between a requested boundary velocity and the path tangent, rad.
-TANGENT_TOLERANCE = 1e-3
 #: Largest ṡ² considered when discarding rows that cannot bind, rad²/s² (a path speed of 1e6 rad/s).
 ENVELOPE_X_MAX = 1e12
 #: A braking pass has stopped when ṡ² falls below this fraction of its start value.
@@ -286,10 +277,11 @@ def _tighten(solve_once, scale, n_intervals):
 
     ``solve_once(scale, changed_upto)`` solves on the rows of the current tightening scales (the
     intervals from ``changed_upto`` on are unchanged since the previous round; None in the first)
-    and returns ``(grid, x, u, ratio)``, ``ratio`` ((I,)) the worst limit ratio inside each solved
-    interval.
+    and returns ``(grid, x, u, ratio)``, ``ratio`` ((I, 2)) the worst limit ratio inside each solved
+    interval and its tightening target.
     Intervals whose ratio exceeds ``1 + VERIFY_RTOL`` get their limits scaled down by
-    ``ratio ** TIGHTEN_EXPONENT`` and the problem is solved again, at most ``MAX_TIGHTEN_ROUNDS`` times.
+    ``ratio ** TIGHTEN_EXPONENT`` (or further, to where the collocation rows of the exceeded limit
+    bind, see :func:`~industrial_motion.timing.grid.interval_ratio`) and the problem is solved again, at most ``MAX_TIGHTEN_ROUNDS`` times.
 
     Returns
     -------
@@ -300,15 +292,29 @@ def _tighten(solve_once, scale, n_intervals):
         The limits are still exceeded beyond ``LIMIT_CHECK_RTOL`` after the last round.
     """
     changed_upto = None
+    streak = np.zeros(n_intervals)  # consecutive rounds each interval has been exceeded
     for rounds in range(1, MAX_TIGHTEN_ROUNDS + 1):
         sol_grid, x, u, ratio = solve_once(scale, changed_upto)
-        worst = ratio.max(initial=0.0)
+        worst = ratio[:, 0].max(initial=0.0)
         if worst <= 1.0 + VERIFY_RTOL or rounds == MAX_TIGHTEN_ROUNDS:
             break
         over = np.zeros(n_intervals)
-        over[:ratio.shape[0]] = ratio
+        over[:ratio.shape[0]] = ratio[:, 0]
+        target = np.ones(n_intervals)
+        target[:ratio.shape[0]] = ratio[:, 1]
         bad = over > 1.0 + VERIFY_RTOL
-        scale[bad] = scale[bad] / over[bad] ** TIGHTEN_EXPONENT * (1.0 - TIGHTEN_MARGIN)
+        streak = np.where(bad, streak + 1.0, 0.0)
+        # a limit that peaks between the collocation points is brought down to where they bind; an
+        # interval exceeded again is pinned by its neighbours' speeds: tighten harder, and them too
+        factor = np.ones(n_intervals)
+        factor[bad] = np.maximum(np.minimum(over[bad] ** (-TIGHTEN_EXPONENT * 2.0 ** (streak[bad] - 1.0)),
+                                            target[bad] / scale[bad]), TIGHTEN_FLOOR) * (1.0 - TIGHTEN_MARGIN)
+        again = np.nonzero(streak > 1.0)[0]
+        for side in (again - 1, again + 1):
+            ok = (side >= 0) & (side < n_intervals)
+            np.minimum.at(factor, side[ok], factor[again[ok]])
+        bad = factor < 1.0
+        scale[bad] *= factor[bad]
         changed_upto = int(np.nonzero(bad)[0].max()) + 1
     if worst > 1.0 + LIMIT_CHECK_RTOL:
         raise TimingError(f"limits still exceeded by a relative {worst - 1.0:.3g} (tolerance {LIMIT_CHECK_RTOL:g}) "
@@ -434,165 +440,3 @@ def solve_brake(path, constraints, grid, x_start, scale=None):
         return sol_grid, x, u, interval_ratio(path, constraints, sol_grid, x, u)
 
     return _tighten(brake_once, scale, n)
-
-
-@dataclass(frozen=True)
-class TimedPath:
-    """Result of :func:`time_parameterize`.
-
-    Attributes
-    ----------
-    trajectory : PathTrajectory — the continuous, limit-compliant trajectory to sample
-    waypoints : JointTrajectory — the input waypoints with time_from_start, velocities and
-        accelerations (acceleration at a waypoint: mean of its two one-sided values)
-    path : GeometricPath
-    constraints : tuple of PathConstraint, scaled as used
-    solution : GridSolution
-    max_velocity, max_acceleration : (n,) arrays, the scaled joint limits, rad/s, rad/s²
-    """
-
-    trajectory: PathTrajectory
-    waypoints: JointTrajectory
-    path: GeometricPath
-    constraints: Tuple[PathConstraint, ...]
-    solution: GridSolution
-    max_velocity: np.ndarray
-    max_acceleration: np.ndarray
-    grid_intervals: int = DEFAULT_GRID_INTERVALS
-
-    @property
-    def duration(self):
-        """Duration of the motion, s."""
-        return self.trajectory.duration
-
-    def sampled_waypoints(self, period):
-        """The continuous trajectory sampled every ``period`` s from its start, as timed waypoints.
-
-        For a trajectory message to a fine interpolator running at the same period: sampled on the
-        same grid, it reproduces these (limit-compliant) samples exactly. Between sparse waypoints
-        any re-interpolation overshoots, because the time-optimal acceleration steps; the bench
-        measures QuinticSegments through the waypoints of :attr:`waypoints` exceeding the
-        acceleration limit.
-
-        Returns
-        -------
-        JointTrajectory
-            ``ceil(duration / period) + 1`` points, the last at ``duration``.
-        """
-        s = sample_at_period(self.trajectory, period)
-        return JointTrajectory(self.waypoints.joint_names, s.t - s.t[0], s.positions, s.velocities,
-                               s.accelerations)
-
-
-def _boundary_tangent(name, velocity, waypoints, at_end):
-    """Unit path tangent to clamp at a boundary with non-zero ``velocity`` ((n,) rad/s)."""
-    speed = float(np.linalg.norm(velocity))
-    if speed == 0.0:
-        return None
-    direction = velocity / speed
-    chord = chord_tangent(waypoints, at_end)
-    if float(direction @ chord) <= 0.0:
-        raise BoundaryStateOffPath(f"{name} = {np.array2string(velocity, precision=4)} rad/s points away from "
-                                   f"the path (its {'last' if at_end else 'first'} segment goes along "
-                                   f"{np.array2string(chord, precision=4)})")
-    return direction
-
-
-def _path_speed_from(name, velocity, tangent):
-    """Path speed ṡ for a joint velocity along ``tangent`` (n,), checking it is along the path."""
-    norm_t2 = float(tangent @ tangent)
-    sd = float(velocity @ tangent) / norm_t2
-    residual = np.linalg.norm(velocity - sd * tangent)
-    if residual > TANGENT_TOLERANCE * max(np.linalg.norm(velocity), 1e-12) or sd < 0.0:
-        raise BoundaryStateOffPath(f"{name} = {np.array2string(velocity, precision=4)} rad/s is not along the "
-                                   f"path tangent {np.array2string(tangent, precision=4)}")
-    return sd
-
-
-def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, acceleration_scaling=1.0,
-                      cartesian=None, start_velocity=None, end_velocity=None, start_acceleration=None,
-                      constraints=(), grid_intervals=DEFAULT_GRID_INTERVALS):
-    """Time-optimal timing of a joint path within joint (and Cartesian) limits.
-
-    Parameters
-    ----------
-    waypoints : (K, n) array, rad, K >= 2, consecutive waypoints distinct
-    model_or_limits : RobotModel (its ``limits``) or JointLimits
-    velocity_scaling, acceleration_scaling : float in (0, 1] — multiply the joint limits and the
-        Cartesian max_trans_vel / max_rot_vel and max_trans_acc / max_trans_dec (MoveIt / Pilz)
-    cartesian : CartesianConstraint, optional — LIN / CIRC limits (commanded speed ``v`` is not scaled)
-    start_velocity, end_velocity : (n,) array, rad/s, optional (default rest) — must be along the
-        path; the spline is clamped tangent to them
-    start_acceleration : (n,) array, rad/s², optional — its component along the path tangent is
-        imposed on the first grid interval (the normal component is set by the path curvature)
-    constraints : sequence of PathConstraint — further constraints
-    grid_intervals : int — about this many grid intervals (at least one per waypoint interval)
-
-    Returns
-    -------
-    TimedPath
-
-    Raises
-    ------
-    InvalidInput
-        NaN/inf, mismatched joint counts, limits ≤ 0, scaling outside (0, 1], coincident waypoints.
-    UnreachableSpeed
-        A boundary speed the limits cannot honour (asked to pass at speed where a stop is needed).
-    BoundaryStateOffPath
-        A boundary velocity / acceleration not along the path.
-    """
-    q = as_finite_array("waypoints", waypoints, shape=(None, None))
-    n = q.shape[1]
-    vs = validate_scaling("velocity_scaling", velocity_scaling)
-    acs = validate_scaling("acceleration_scaling", acceleration_scaling)
-    limits = getattr(model_or_limits, "limits", model_or_limits)
-    vmax_raw = np.asarray(limits.max_velocity, dtype=float)
-    amax_raw = np.asarray(limits.max_acceleration, dtype=float)
-    if vmax_raw.shape != (n,) or amax_raw.shape != (n,):
-        raise InvalidInput(f"waypoints have {n} joints but the limits have {vmax_raw.shape} velocity and "
-                           f"{amax_raw.shape} acceleration entries")
-    vmax = as_positive_limits("max_velocity", vmax_raw, n) * vs
-    amax = as_positive_limits("max_acceleration", amax_raw, n) * acs
-    names = tuple(limits.joint_names)
-    if len(names) != n:
-        raise InvalidInput(f"waypoints have {n} joints but joint_names has {len(names)}")
-    v0 = np.zeros(n) if start_velocity is None else as_finite_array("start_velocity", start_velocity, shape=(n,))
-    v1 = np.zeros(n) if end_velocity is None else as_finite_array("end_velocity", end_velocity, shape=(n,))
-    a0 = None if start_acceleration is None else as_finite_array("start_acceleration", start_acceleration,
-                                                                  shape=(n,))
-    if q.shape[0] < 2:
-        raise InvalidInput(f"waypoints has {q.shape[0]} point(s); a path needs at least 2")
-    t_start = _boundary_tangent("start_velocity", v0, q, at_end=False)
-    t_end = _boundary_tangent("end_velocity", v1, q, at_end=True)
-    path = GeometricPath(q, start_tangent=t_start, end_tangent=t_end)
-    tangent0 = path(np.zeros(1), 1)[0]
-    tangent1 = path(np.array([path.length]), 1)[0]
-    sd0 = _path_speed_from("start_velocity", v0, tangent0)
-    sd1 = _path_speed_from("end_velocity", v1, tangent1)
-    u_first = None
-    if a0 is not None:
-        normal = path(np.zeros(1), 2)[0] * sd0 ** 2
-        u_first = float((a0 - normal) @ tangent0 / (tangent0 @ tangent0))
-    all_constraints = [JointVelocityConstraint(vmax), JointAccelerationConstraint(amax)]
-    if cartesian is not None:
-        all_constraints.append(cartesian.scaled(vs, acs))
-    all_constraints.extend(c.scaled(vs, acs) for c in constraints)
-    grid, knot_index = make_grid(path.knots, grid_intervals)
-    solution = solve_fastest(path, all_constraints, grid, sd0 ** 2, sd1 ** 2, u_first)
-    trajectory = PathTrajectory(path, solution)
-    timed = _waypoints_at_knots(path, solution, knot_index, names)
-    return TimedPath(trajectory, timed, path, tuple(all_constraints), solution, vmax, amax, int(grid_intervals))
-
-
-def _waypoints_at_knots(path, solution, knot_index, names):
-    """JointTrajectory at the waypoints: times, q'ṡ and the mean one-sided q'u + q''ṡ²."""
-    s = path.knots
-    x = solution.x[knot_index]
-    sd = np.sqrt(np.maximum(x, 0.0))
-    u = solution.u
-    u_right = np.append(u, u[-1])[knot_index]
-    u_left = np.concatenate([u[:1], u])[knot_index]
-    d1 = path(s, 1)
-    d2 = path(s, 2)
-    acc = d1 * (0.5 * (u_left + u_right))[:, None] + d2 * x[:, None]
-    return JointTrajectory(names, solution.times[knot_index], path.waypoints.copy(), d1 * sd[:, None], acc)

@@ -1,0 +1,259 @@
+"""Jerk-limited time parameterization along the geometric path: the time-optimal acceleration-limited
+timing ``s_a(t)`` (:mod:`industrial_motion.timing.topp`), smoothed by a moving average in time.
+
+Method. With a moving average of width ``T`` over time,
+
+.. math:: s(t) = \\frac{1}{T} \\int_{t-T}^{t} s_a(τ)\\,dτ, \\quad
+          ṡ = \\frac{s_a(t) - s_a(t-T)}{T}, \\quad s̈ = \\frac{ṡ_a(t) - ṡ_a(t-T)}{T}, \\quad
+          \\dddot s = \\frac{s̈_a(t) - s̈_a(t-T)}{T},
+
+the path acceleration ``s̈`` becomes continuous (``ṡ_a`` is) and the path jerk is bounded by the
+steps of the bang-bang ``s̈_a`` divided by ``T``: with ``T = max_j a_j / j_j`` a step from rest to
+full acceleration gives the joint jerk limit exactly, as a jerk-limited trapezoid ramps its
+acceleration in ``a / j``. The joint motion ``q(s(t))`` stays on the C2 path:
+``q̇ = q' ṡ``, ``q̈ = q' s̈ + q'' ṡ²`` (continuous), ``q⃛ = q' s⃛ + 3 q'' ṡ s̈ + q''' ṡ³``.
+The timing is cut at every interior rest of ``s_a`` (a stop at a sharp corner) and each rest-to-rest
+piece is averaged on its own, so the motion still stops exactly there with zero acceleration.
+
+Why this method: it keeps the exact, always-feasible acceleration-only solver as its core (so it
+never fails on a valid path), it is closed form (no LP / QP iterations, unlike jerk-constrained TOPP
+by sequential linear programming), and the moving average of the time-optimal profile is the
+classic construction of a jerk-limited profile (a box filter turns a trapezoidal velocity profile
+into an S-curve, its duration grows by ``T`` per rest-to-rest piece, as the time-optimal jerk-limited
+profile grows by ``a / j``). The average does not know the limits, so every limit (joint velocity,
+acceleration, jerk and the Cartesian constraints) is verified on the result every
+``VERIFY_PERIOD``; where one is exceeded, the limits of the grid intervals the window drew from are
+tightened and the acceleration-only timing is solved again (at most ``JERK_ROUNDS`` times), and a
+last uniform time stretch by ``k`` (velocities ÷ k, accelerations ÷ k², jerks ÷ k³) makes the
+remaining excess zero.
+"""
+import numpy as np
+
+from industrial_motion.errors import InvalidInput
+from industrial_motion.timing.grid import PathAt
+from industrial_motion.timing.topp import solve_fastest
+from industrial_motion.timing.trajectory import (JointTrajectory, KinematicState, as_positive_limits, hold_outside,
+                                                 sample_times, stack_samples)
+
+#: Rounds of verify → tighten → solve again before the final uniform time stretch.
+JERK_ROUNDS = 6
+#: Sampling period of the check of every limit in the tightening rounds, s.
+ROUND_PERIOD = 1e-3
+#: Relative margin below every limit that the rounds aim for (the peaks between their samples are
+#: up to j·ROUND_PERIOD / 2a ≈ 1 % of an acceleration higher; the final stretch covers the rest).
+ROUND_MARGIN = 3e-3
+#: Smallest relative tightening of an interval whose window exceeds a limit in a round.
+ROUND_STEP = 0.01
+#: Sampling period of the final verification of every limit on the smoothed trajectory, s.
+VERIFY_PERIOD = 2.5e-4
+#: Relative margin kept below every limit by the final time stretch (covers peaks between the
+#: verification samples: at most j·VERIFY_PERIOD² / 8 of an acceleration, far below it).
+JERK_MARGIN = 1e-4
+#: An interior grid point whose ṡ_a² is below this (rad²/s²) is a rest: the timing is cut there.
+REST_X = 1e-18
+
+
+class SmoothedPathTrajectory:
+    """Continuous trajectory ``q(s(t))`` with ``s(t)`` the moving average of width ``window`` (s) of
+    the acceleration-limited timing ``solution`` (:class:`~industrial_motion.timing.grid.GridSolution`),
+    piece by piece between its rests, played ``stretch`` (≥ 1) times slower.
+
+    Same interface as :class:`~industrial_motion.timing.trajectory.PathTrajectory` (``sample``,
+    ``path_state``, ``start_time``, ``end_time``, ``duration``, ``start_state``, ``end_state``,
+    ``grid``); it holds the start / end state outside [start_time, end_time].
+    """
+
+    def __init__(self, path, solution, window, stretch=1.0, t0=0.0):
+        self.path, self.solution, self.window, self.stretch = path, solution, float(window), float(stretch)
+        self.grid = solution.grid
+        self._t = solution.times - solution.times[0]
+        self._sd = np.sqrt(np.maximum(solution.x, 0.0))
+        self._u = solution.u
+        # ∫ s_a dt at the grid points (s_a piecewise quadratic in t)
+        dt = np.diff(self._t)
+        piece = self.grid[:-1] * dt + self._sd[:-1] * dt ** 2 / 2.0 + self._u * dt ** 3 / 6.0
+        self._area = np.concatenate([[0.0], np.cumsum(piece)])
+        rests = np.nonzero(solution.x[1:-1] <= REST_X)[0] + 1
+        self._cuts = np.concatenate([[0], rests, [self.grid.shape[0] - 1]])  # grid index of each piece's ends
+        self._piece_start = self._t[self._cuts[:-1]] + self.window * np.arange(self._cuts.shape[0] - 1)
+        self.start_time = float(t0)
+        self.end_time = float(t0) + self.stretch * (self._t[-1] + self.window * (self._cuts.shape[0] - 1))
+        n = path.dof
+        self.start_state = KinematicState(path(self.grid[:1])[0], np.zeros(n), np.zeros(n))
+        self.end_state = KinematicState(path(self.grid[-1:])[0], np.zeros(n), np.zeros(n))
+
+    @property
+    def duration(self):
+        """``end_time - start_time``, s."""
+        return self.end_time - self.start_time
+
+    def _base_state(self, t):
+        """``(∫s_a, s_a, ṡ_a, s̈_a)`` at acceleration-only times ``t`` ((M,)) inside [0, end]."""
+        n_int = self._u.shape[0]
+        idx = np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, n_int - 1)
+        tau = t - self._t[idx]
+        s0, sd0, u = self.grid[idx], self._sd[idx], self._u[idx]
+        area = self._area[idx] + s0 * tau + sd0 * tau ** 2 / 2.0 + u * tau ** 3 / 6.0
+        return area, s0 + sd0 * tau + u * tau ** 2 / 2.0, np.maximum(sd0 + u * tau, 0.0), u
+
+    def _extended(self, piece, tau):
+        """``(∫s, s, ṡ, s̈)`` of piece ``piece`` ((M,) int) at its local time ``tau`` ((M,), s), held at
+        rest before its start and after its end."""
+        a, b = self._cuts[piece], self._cuts[piece + 1]
+        t_a, t_b = self._t[a], self._t[b]
+        inside = np.clip(t_a + tau, t_a, t_b)
+        area, s, sd, u = self._base_state(inside)
+        area = area - self._area[a] + self.grid[a] * np.minimum(tau, 0.0) + \
+            self.grid[b] * np.maximum(t_a + tau - t_b, 0.0)
+        moving = (t_a + tau > t_a) & (t_a + tau < t_b)
+        return area, s, np.where(moving, sd, 0.0), np.where(moving, u, 0.0)
+
+    def path_state(self, t):
+        """``(s, ṡ, s̈, s⃛)`` at times ``t`` ((M,), s): rad, rad/s, rad/s², rad/s³."""
+        k = self.stretch
+        tl = (np.clip(np.asarray(t, dtype=float), self.start_time, self.end_time) - self.start_time) / k
+        piece = np.clip(np.searchsorted(self._piece_start, tl, side="right") - 1, 0, self._piece_start.shape[0] - 1)
+        tau = tl - self._piece_start[piece]
+        w = self.window
+        area1, s1, sd1, u1 = self._extended(piece, tau)
+        area0, s0, sd0, u0 = self._extended(piece, tau - w)
+        return (area1 - area0) / w, (s1 - s0) / (w * k), (sd1 - sd0) / (w * k * k), (u1 - u0) / (w * k ** 3)
+
+    def sample(self, t):
+        """Sample at times ``t`` (float or (M,) array, s) -> TrajectorySamples (rad, rad/s, rad/s², rad/s³)."""
+        t = sample_times(t)
+        s, sd, sdd, sddd = self.path_state(t)
+        d1, d2, d3 = (self.path(s, order) for order in (1, 2, 3))
+        sdc, sddc = sd[:, None], sdd[:, None]
+        arrays = [self.path(s, 0), d1 * sdc, d1 * sddc + d2 * sdc * sdc,
+                  d1 * sddd[:, None] + 3.0 * d2 * sdc * sddc + d3 * sdc ** 3]
+        hold_outside(t, self.start_time, self.end_time, self.start_state, self.end_state, arrays)
+        return stack_samples(t, *arrays)
+
+    def with_stretch(self, stretch):
+        """The same trajectory played ``stretch`` times slower."""
+        return SmoothedPathTrajectory(self.path, self.solution, self.window, stretch, self.start_time)
+
+
+def limit_ratios(traj, constraints, max_jerk, period=VERIFY_PERIOD):
+    """Worst ratios to their limits on ``traj`` sampled every ``period`` (s), per sample.
+
+    Returns
+    -------
+    t : (M,) array, s
+    s_window : (M, 2) array, rad — the span of the acceleration-only path the average drew from
+    speed, acceleration, jerk : (M,) arrays — worst first-order ratio (joint / TCP / rotation speed),
+    second-order ratio (joint acceleration, TCP path acceleration) and joint jerk ratio
+    """
+    m = int(np.ceil(traj.duration / period)) + 1
+    t = traj.start_time + np.minimum(np.arange(m) * period, traj.duration)
+    s, sd, sdd, sddd = traj.path_state(t)
+    speed = np.zeros(m)
+    acc = np.zeros(m)
+    path = PathAt(traj.path)
+    for c in constraints:
+        terms = c.speed_terms(path, s)
+        if terms is not None:
+            speed = np.maximum(speed, np.sqrt(terms.max(axis=1)) * sd)
+        rows = c.rows(path, s)
+        if rows is not None:
+            val = rows.a * sdd[:, None] + rows.b * (sd * sd)[:, None]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = np.where(val > 0, val / rows.upper, np.where(val < 0, val / rows.lower, 0.0))
+            acc = np.maximum(acc, ratio.max(axis=1))
+    d1, d2, d3 = (path(s, order) for order in (1, 2, 3))
+    jerk = d1 * sddd[:, None] + 3.0 * d2 * (sd * sdd)[:, None] + d3 * (sd ** 3)[:, None]
+    jerk_ratio = np.max(np.abs(jerk) / max_jerk, axis=1)
+    return t, speed, acc, jerk_ratio
+
+
+def stretch_for(speed, acc, jerk):
+    """Uniform time stretch (≥ 1) that brings the worst ratios within ``1 - JERK_MARGIN``."""
+    goal = 1.0 - JERK_MARGIN
+    return max(1.0, float(speed.max(initial=0.0)) / goal, np.sqrt(float(acc.max(initial=0.0)) / goal),
+               np.cbrt(float(jerk.max(initial=0.0)) / goal))
+
+
+def window_intervals(traj, t, grid):
+    """Grid intervals (flat (P,) int array, with repeats) that the moving average drew from at
+    times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``."""
+    lo, counts = _window_span(traj, t, grid)
+    return np.repeat(lo, counts) + np.concatenate([np.arange(c) for c in counts]) if counts.size else lo
+
+
+def _window_span(traj, t, grid):
+    """First grid interval (M,) and interval count (M,) of the path span each sample drew from."""
+    k = traj.stretch
+    tl = (t - traj.start_time) / k
+    piece = np.clip(np.searchsorted(traj._piece_start, tl, side="right") - 1, 0, traj._piece_start.shape[0] - 1)
+    tau = tl - traj._piece_start[piece]
+    s_hi = traj._extended(piece, tau)[1]
+    s_lo = traj._extended(piece, tau - traj.window)[1]
+    lo = np.clip(np.searchsorted(grid, s_lo, side="right") - 1, 0, grid.shape[0] - 2)
+    hi = np.clip(np.searchsorted(grid, s_hi, side="left"), lo + 1, grid.shape[0] - 1)
+    return lo, hi - lo
+
+
+def _window_counts(traj, t, grid):
+    return _window_span(traj, t, grid)[1]
+
+
+def smoothing_window(max_acceleration, max_jerk):
+    """Width ``T = max_j a_j / j_j`` (s) of the moving average: the time a jerk-limited joint needs
+    to ramp its acceleration from 0 to its limit."""
+    return float(np.max(np.asarray(max_acceleration) / np.asarray(max_jerk)))
+
+
+def solve_jerk_limited(path, constraints, grid, max_jerk, window):
+    """Jerk-limited timing of ``path`` on ``grid`` within ``constraints`` and the joint jerk limit.
+
+    Parameters
+    ----------
+    path : GeometricPath
+    constraints : sequence of PathConstraint (as :func:`~industrial_motion.timing.topp.solve_fastest`)
+    grid : (N + 1,) array, rad
+    max_jerk : (n,) array, rad/s³, > 0
+    window : float, s, > 0 — width of the moving average (:func:`smoothing_window`)
+
+    Returns
+    -------
+    (SmoothedPathTrajectory, GridSolution) — the trajectory (rest to rest) and the acceleration-only
+    solution it averages (with its tightening factors: :func:`~industrial_motion.timing.stop.stop_along_path`
+    brakes in its controllable sets).
+    """
+    max_jerk = as_positive_limits("max_jerk", max_jerk, path.dof)
+    if not (np.isfinite(window) and window > 0.0):
+        raise InvalidInput(f"smoothing window = {window} s must be a finite value > 0")
+    scale = None
+    for _ in range(JERK_ROUNDS):
+        solution = solve_fastest(path, constraints, grid, scale=scale)
+        traj = SmoothedPathTrajectory(path, solution, window)
+        t, speed, acc, jerk = limit_ratios(traj, constraints, max_jerk, ROUND_PERIOD)
+        # each kind of limit scales with a tightening λ of the intervals the window drew from as
+        # speed λ, acceleration λ..λ², jerk λ..λ³: λ = 1 / ratio, and at least ROUND_STEP
+        worst = np.maximum(np.maximum(speed, acc), jerk)
+        over = worst > 1.0 - ROUND_MARGIN
+        if not over.any():
+            break
+        intervals = window_intervals(traj, t[over], solution.grid)
+        per_sample = np.repeat(np.minimum((1.0 - ROUND_MARGIN) / worst[over], 1.0 - ROUND_STEP),
+                               _window_counts(traj, t[over], solution.grid))
+        factor = np.ones(grid.shape[0] - 1)
+        np.minimum.at(factor, intervals, per_sample)
+        scale = solution.scale * factor
+    return traj.with_stretch(stretch_for(*limit_ratios(traj, constraints, max_jerk)[1:])), solution
+
+
+def knot_waypoints(traj, names, period=VERIFY_PERIOD):
+    """JointTrajectory at the waypoints of ``traj.path``: the time each knot is passed (s(t)
+    inverted on samples every ``period`` s, linear between them) and the state there."""
+    m = int(np.ceil(traj.duration / period)) + 1
+    t = traj.start_time + np.minimum(np.arange(m) * period, traj.duration)
+    s = traj.path_state(t)[0]
+    moving = np.concatenate([[True], np.diff(s) > 0.0])
+    times = np.interp(traj.path.knots, s[moving], t[moving])
+    times[0], times[-1] = traj.start_time, traj.end_time
+    samples = traj.sample(times)
+    return JointTrajectory(names, samples.t, samples.positions, samples.velocities, samples.accelerations)
+
+
