@@ -213,6 +213,12 @@ class TrajectoryGenerator(abc.ABC):
         return MotionPlan(self.motion_type, trajectory, tcp_poses, time.perf_counter() - t_begin,
                           float(trajectory.duration), detail)
 
+    def prepare(self, request: MotionRequest) -> PlanInfo:
+        """The validation and goal parsing of :meth:`generate` without planning (used by motion sequences)."""
+        scalings = self._validate(request)
+        self._validate_command(request)
+        return self._plan_info(request, scalings)
+
     # ------------------------------------------------------------------ shared steps
     def _validate(self, request):
         """Checks every motion type shares: sizes, finiteness, scalings, start within limits, one goal.
@@ -253,6 +259,10 @@ class PtpGenerator(TrajectoryGenerator):
         if request.planning_time < 0 or not np.isfinite(request.planning_time):
             raise InvalidMotionRequest(f"planning_time = {request.planning_time} s must be >= 0 (0 = default)")
 
+    def joint_waypoints(self, request, info):
+        """The densified OMPL joint path (K, n) rad of the request, untimed (used by motion sequences)."""
+        return self._plan(request, info)[0]
+
     def _plan(self, request, info):
         planner = OmplPlanner(self.scene)
         time_limit = request.planning_time or self.config.default_planning_time
@@ -278,6 +288,10 @@ class _CartesianGenerator(TrajectoryGenerator):
     @abc.abstractmethod
     def _cartesian_path(self, request, info):
         """The CartesianPath of the command."""
+
+    def cartesian_path(self, request, info):
+        """The CartesianPath of the request, before IK (used by motion sequences)."""
+        return self._cartesian_path(request, info)
 
     def _plan(self, request, info):
         speed = float(request.tcp_speed) or self.config.default_tcp_speed

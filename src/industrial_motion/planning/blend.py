@@ -1,0 +1,248 @@
+"""Geometry of a motion sequence: the parts of LIN / CIRC paths kept outside the blend spheres and the
+curves that join them inside (quintic Bézier, C2 in position).
+
+A blend at the junction ``J`` (goal of one item, start of the next) of radius ``r`` leaves the first path
+where it crosses the sphere ``|p - J| = r`` for the last time and joins the next where it crosses it for the
+first time (:func:`cut_parameter`). Between the two crossings the TCP follows a quintic Bézier curve
+
+.. math:: B(t) = \\sum_{k=0}^{5} \\binom{5}{k} (1 - t)^{5-k} t^k P_k, \\quad t \\in [0, 1]
+
+whose end points, first and second derivatives equal those of the two paths (position, unit tangent T and
+curvature vector κ with respect to arc length, scaled by the speed ``d`` of the parameter):
+``P1 = P0 + d T_A / 5``, ``P2 = 2 P1 - P0 + d² κ_A / 20`` (and symmetrically at the end), so the
+whole TCP curve is C2 (:class:`CartesianBlend`). For two lines the control points lie in the triangle
+``A J B`` when ``d <= 2.5 r``, hence the curve inside the sphere (convex hull property); for arcs the
+sphere is checked on samples and ``d`` shrunk until it holds.
+
+The orientation inside the blend goes from the first path's orientation to the next one's by slerp on a
+quintic smoothstep ``w(t) = 10t³ - 15t⁴ + 6t⁵`` between the two paths' own orientation laws (each
+continued through the junction), so the angular rate is continuous too.
+
+Every curve here is reparameterized by arc length (``u`` = fraction of the length) so that
+``industrial_motion.planning.joint_path.joint_path`` can solve IK along it like along a LIN / CIRC.
+Lengths in m, angles in rad, poses (4, 4) ``base_M_tcp``.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from industrial_motion.planning.cartesian import CartesianPath, CircularArc, segment_count
+
+#: Samples of a Bézier curve for its arc-length table and sphere check.
+CURVE_SAMPLES = 1025
+#: Initial Bézier parameter speed d as a multiple of the blend radius (<= 2.5 keeps line blends in the sphere).
+SPEED_FACTOR = 2.0
+#: d is multiplied by this while a blend leaves its sphere, at most SHRINK_STEPS times.
+SHRINK = 0.8
+SHRINK_STEPS = 12
+#: m: the sphere test accepts this round-off.
+SPHERE_TOLERANCE = 1e-9
+
+def bezier5(control, t, order=0):
+    """Quintic Bézier (or its derivative of ``order`` 0..2) at ``t`` (M,) for control points (6, d) -> (M, d)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+    pts = np.asarray(control, dtype=float)
+    degree = 5
+    for _ in range(order):
+        pts = degree * np.diff(pts, axis=0)
+        degree -= 1
+    k = np.arange(degree + 1)
+    binom = np.array([math.comb(degree, i) for i in k], dtype=float)
+    basis = binom[None] * t ** k[None] * (1.0 - t) ** (degree - k)[None]
+    return basis @ pts
+
+
+def smoothstep5(t):
+    """``10t³ - 15t⁴ + 6t⁵``: 0 -> 1 with zero first and second derivatives at both ends."""
+    t = np.asarray(t, dtype=float)
+    return t ** 3 * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def curve_frame(path, u):
+    """Position (3,), unit tangent (3,) and curvature vector (3,) (1/m) of a LIN / CIRC path at ``u``."""
+    curve = path.curve
+    p = curve.position_at(u)[0]
+    if isinstance(curve, CircularArc):
+        phi = u * curve.angle
+        frame = curve.base_T_arc[:3, :3]
+        tangent = frame @ np.array([-np.sin(phi), 0.0, np.cos(phi)])
+        return p, tangent, -(p - curve.centre) / curve.radius ** 2
+    return p, (curve.goal - curve.start) / curve.length, np.zeros(3)
+
+
+def cut_parameter(path, radius, at_end):
+    """Path parameter where a LIN / CIRC crosses the sphere of ``radius`` about its end (or start).
+
+    Returns None when the path does not leave the sphere before its other end (radius too large).
+    """
+    curve = path.curve
+    if isinstance(curve, CircularArc):
+        if radius >= 2.0 * curve.radius:
+            return None
+        fraction = 2.0 * np.arcsin(radius / (2.0 * curve.radius)) / curve.angle
+    else:
+        if radius >= curve.length:
+            return None
+        fraction = radius / curve.length
+    if fraction >= 1.0:
+        return None
+    return 1.0 - fraction if at_end else fraction
+
+
+def _sampled(piece, max_step, max_angle_step):
+    """Fill ``u`` and ``poses`` of a piece: uniform in u with steps of at most max_step / max_angle_step."""
+    n = max(segment_count(piece.length, max_step), segment_count(piece.rotation, max_angle_step))
+    u = np.linspace(0.0, 1.0, n + 1)
+    object.__setattr__(piece, "u", u)
+    object.__setattr__(piece, "poses", piece.pose_at(u))
+    return piece
+
+
+@dataclass(frozen=True)
+class PathPiece:
+    """The part ``[u0, u1]`` of a LIN / CIRC path, reparameterized to ``u`` in [0, 1] (for ``joint_path``).
+
+    Attributes
+    ----------
+    path : CartesianPath
+    u0, u1 : float — parameters of the piece on ``path``
+    u : (K,) array, poses : (K, 4, 4) — waypoints of the piece
+    """
+
+    path: CartesianPath
+    u0: float
+    u1: float
+    u: np.ndarray = field(default=None, repr=False)
+    poses: np.ndarray = field(default=None, repr=False)
+
+    @classmethod
+    def of(cls, path, u0, u1, max_step, max_angle_step):
+        return _sampled(cls(path, float(u0), float(u1)), max_step, max_angle_step)
+
+    @property
+    def kind(self):
+        return self.path.kind
+
+    @property
+    def length(self):
+        return (self.u1 - self.u0) * self.path.length
+
+    @property
+    def rotation(self):
+        return (self.u1 - self.u0) * self.path.rotation
+
+    def pose_at(self, u):
+        return self.path.pose_at(self.u0 + np.atleast_1d(np.asarray(u, dtype=float)) * (self.u1 - self.u0))
+
+    def distance(self, points):
+        """Distance (M,) in m of points (M, 3) from the programmed curve (the whole line / circle)."""
+        return self.path.curve.distance(points)
+
+
+@dataclass(frozen=True)
+class CartesianBlend:
+    """The quintic Bézier blend between two LIN / CIRC paths (module docstring).
+
+    Attributes
+    ----------
+    first, second : CartesianPath — the paths before and after the junction
+    u_exit, u_entry : float — where the blend leaves ``first`` and joins ``second``
+    junction : (3,) array, m — the programmed corner (goal of ``first``)
+    radius : float, m
+    control : (6, 3) array, m — Bézier control points
+    speed : float, m — the parameter speed d (|B'| at both ends)
+    """
+
+    first: CartesianPath
+    second: CartesianPath
+    u_exit: float
+    u_entry: float
+    junction: np.ndarray
+    radius: float
+    control: np.ndarray
+    speed: float
+    length: float = 0.0
+    rotation: float = 0.0
+    _table: tuple = field(default=None, repr=False)
+    u: np.ndarray = field(default=None, repr=False)
+    poses: np.ndarray = field(default=None, repr=False)
+
+    kind = "BLEND"
+
+    @classmethod
+    def between(cls, first, second, u_exit, u_entry, radius, max_step, max_angle_step):
+        """The blend leaving ``first`` at ``u_exit`` and joining ``second`` at ``u_entry``, inside the sphere.
+
+        Returns None if no parameter speed keeps the curve inside the sphere of ``radius``.
+        """
+        pa, ta, ka = curve_frame(first, u_exit)
+        pb, tb, kb = curve_frame(second, u_entry)
+        junction = first.curve.position_at(1.0)[0]
+        d = SPEED_FACTOR * radius
+        for _ in range(SHRINK_STEPS):
+            p1, p4 = pa + d * ta / 5.0, pb - d * tb / 5.0
+            control = np.stack([pa, p1, 2.0 * p1 - pa + d * d * ka / 20.0,
+                                2.0 * p4 - pb + d * d * kb / 20.0, p4, pb])
+            t = np.linspace(0.0, 1.0, CURVE_SAMPLES)
+            points = bezier5(control, t)
+            if np.max(np.linalg.norm(points - junction, axis=1)) <= radius + SPHERE_TOLERANCE:
+                break
+            d *= SHRINK
+        else:
+            return None
+        speed = np.linalg.norm(bezier5(control, t, 1), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t))])
+        blend = cls(first, second, float(u_exit), float(u_entry), junction, float(radius), control, float(d),
+                    float(arc[-1]), 0.0, (t, arc))
+        rot = blend._orientation(t)
+        angle = float(np.sum(Rotation.from_matrix(np.swapaxes(rot[:-1], 1, 2) @ rot[1:]).magnitude()))
+        object.__setattr__(blend, "rotation", angle)
+        return _sampled(blend, max_step, max_angle_step)
+
+    def _orientation(self, t):
+        """Orientations (M, 3, 3) at Bézier parameters t: slerp by smoothstep between the two paths' laws."""
+        rate_a = self.speed / self.first.length
+        rate_b = self.speed / self.second.length
+        ra = self.first.orientation.at(self.u_exit + t * rate_a)
+        rb = self.second.orientation.at(self.u_entry - (1.0 - t) * rate_b)
+        rel = Rotation.from_matrix(np.swapaxes(ra, 1, 2) @ rb).as_rotvec()
+        return ra @ Rotation.from_rotvec(smoothstep5(t)[:, None] * rel).as_matrix()
+
+    def parameter(self, u):
+        """Bézier parameter t of the arc-length fractions ``u`` (M,)."""
+        t, arc = self._table
+        return np.interp(np.atleast_1d(np.asarray(u, dtype=float)) * self.length, arc, t)
+
+    def pose_at(self, u):
+        t = self.parameter(u)
+        poses = np.zeros((t.size, 4, 4))
+        poses[:, :3, :3] = self._orientation(t)
+        poses[:, :3, 3] = bezier5(self.control, t)
+        poses[:, 3, 3] = 1.0
+        return poses
+
+
+@dataclass(frozen=True)
+class JointBlend:
+    """A quintic Bézier in joint space between a PTP and its neighbour (zero second derivative at the ends).
+
+    Attributes
+    ----------
+    control : (6, n) array, rad
+    positions : (K, n) array, rad — samples, joint step <= the requested step
+    """
+
+    control: np.ndarray
+    positions: np.ndarray
+
+    @classmethod
+    def between(cls, q_a, tangent_a, q_b, tangent_b, speed, max_joint_step):
+        """From ``q_a`` leaving along unit ``tangent_a`` to ``q_b`` arriving along unit ``tangent_b``."""
+        p1, p4 = q_a + speed * tangent_a / 5.0, q_b - speed * tangent_b / 5.0
+        control = np.stack([q_a, p1, q_a + 2.0 * speed * tangent_a / 5.0,
+                            q_b - 2.0 * speed * tangent_b / 5.0, p4, q_b])
+        polygon = float(np.sum(np.linalg.norm(np.diff(control, axis=0), axis=1)))
+        t = np.linspace(0.0, 1.0, segment_count(polygon, max_joint_step) + 1)
+        return cls(control, bezier5(control, t))
