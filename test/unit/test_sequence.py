@@ -1,0 +1,167 @@
+"""Motion sequences: Pilz's radius rules, blends inside their spheres, stops, branch and limit errors naming the item."""
+import numpy as np
+import pytest
+
+from industrial_motion.errors import JointLimitViolation, MoveItErrorCode, PathInvalid
+from industrial_motion.model.kinematics import fk, solve_ik
+from industrial_motion.model.robot import load_robot_by_name
+from industrial_motion.planning.blend import bezier5
+from industrial_motion.planning.cartesian import circle_through
+from industrial_motion.planning.collision import CollisionScene
+from industrial_motion.planning.generators import AuxMode, MotionRequest, MotionType
+from industrial_motion.planning.joint_path import BranchChange
+from industrial_motion.planning.sequence import (BlendJointLimit, BlendRadiusTooLarge, LastBlendRadiusNotZero,
+                                                 NegativeBlendRadius, OverlappingBlendRadii, SequenceItem,
+                                                 SequencePlanner)
+
+Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.5, 0.0])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_robot_by_name("irb120")
+
+
+@pytest.fixture(scope="module")
+def planner(model):
+    return SequencePlanner(model, CollisionScene(model))
+
+
+def offset(model, d, q=Q0):
+    pose = fk(model, q)
+    pose[:3, 3] += d
+    return pose
+
+
+def lin(model, d, radius, q_start=None, speed=0.25):
+    return SequenceItem(MotionRequest(MotionType.LIN, q_start, base_M_goal=offset(model, d), tcp_speed=speed), radius)
+
+
+def square(model, radius):
+    """Three LINs of 0.15 m around a square in the y-z plane, corners blended with ``radius``."""
+    return [lin(model, [0, 0.15, 0], radius, Q0), lin(model, [0, 0.15, -0.15], radius), lin(model, [0, 0, -0.15], 0.0)]
+
+
+def assert_guarantees(model, plan):
+    g = plan.guarantees
+    assert g.max_blend_ratio <= 1.0 + 1e-6
+    assert g.max_outside_deviation <= 1e-5
+    assert g.stamps_increasing and np.all(np.diff(plan.trajectory.times) > 0)
+    assert g.limits.ok and g.position_excess == 0.0
+    q = plan.trajectory.positions
+    assert np.all(q >= model.lower) and np.all(q <= model.upper)
+
+
+def test_blended_square_stays_in_the_spheres_keeps_speed_and_is_faster_than_stopping(model, planner):
+    blended = planner.plan(square(model, 0.02))
+    stopped = planner.plan(square(model, 0.0))
+    assert_guarantees(model, blended)
+    assert len(blended.guarantees.blends) == 2 and blended.stops == 0 and stopped.stops == 2
+    for blend in blended.guarantees.blends:
+        assert 0.9 < blend.distance_ratio <= 1.0 + 1e-6
+        assert blend.speed_ratio > 0.5  # flows through the corner, no stop
+    assert blended.duration < stopped.duration
+    # The corners themselves are cut: the TCP never comes within 5 mm of them.
+    tcp = blended.tcp_poses[:, :3, 3]
+    for d in ([0, 0.15, 0], [0, 0.15, -0.15]):
+        assert np.min(np.linalg.norm(tcp - offset(model, d)[:3, 3], axis=1)) > 0.005
+    np.testing.assert_allclose(blended.tcp_poses[-1], offset(model, [0, 0, -0.15]), atol=1e-6)
+
+
+def test_radius_zero_in_the_middle_stops_at_the_programmed_point(model, planner):
+    items = square(model, 0.02)
+    items[0] = SequenceItem(items[0].request, 0.0)
+    plan = planner.plan(items)
+    assert_guarantees(model, plan)
+    assert plan.stops == 1 and len(plan.guarantees.blends) == 1
+    corner = offset(model, [0, 0.15, 0])[:3, 3]
+    k = int(np.argmin(np.linalg.norm(plan.tcp_poses[:, :3, 3] - corner, axis=1)))
+    assert np.linalg.norm(plan.tcp_poses[k, :3, 3] - corner) < 1e-6
+    assert np.max(np.abs(plan.trajectory.velocities[k])) < 1e-9
+
+
+def test_lin_to_circ_blend(model, planner):
+    start = fk(model, Q0)[:3, 3]
+    circ = MotionRequest(MotionType.CIRC, None, base_M_goal=offset(model, [0, 0.2, -0.1]),
+                         aux_point=start + [0, 0.15, -0.03], aux_mode=AuxMode.INTERIM, tcp_speed=0.2)
+    plan = planner.plan([lin(model, [0, 0.1, 0], 0.03, Q0, speed=0.2), SequenceItem(circ, 0.0)])
+    assert_guarantees(model, plan)
+    (blend,) = plan.guarantees.blends
+    assert "items[0] (LIN)-items[1] (CIRC)" in blend.label and blend.speed_ratio > 0.5
+    # After the blend the TCP is back on the programmed arc.
+    arc = circle_through(start + [0, 0.1, 0], start + [0, 0.15, -0.03], start + [0, 0.2, -0.1])
+    tail = plan.tcp_poses[-200:, :3, 3]
+    assert np.max(arc.distance(tail)) < 1e-5
+
+
+def test_overlapping_radii_name_both_items(model, planner):
+    items = square(model, 0.08)  # 0.08 + 0.08 > 0.15 on items[1]
+    with pytest.raises(OverlappingBlendRadii, match=r"items\[0\] \(LIN\) and items\[1\] \(LIN\)") as err:
+        planner.plan(items)
+    assert err.value.code == MoveItErrorCode.INVALID_MOTION_PLAN and err.value.item == 1
+
+
+def test_radius_larger_than_the_next_segment_names_the_item(model, planner):
+    items = [lin(model, [0, 0.2, 0], 0.12, Q0), lin(model, [0, 0.2, -0.1], 0.0)]
+    with pytest.raises(BlendRadiusTooLarge, match=r"items\[1\] \(LIN\): blend radius 0.12 m") as err:
+        planner.plan(items)
+    assert err.value.item == 1 and err.value.code == MoveItErrorCode.INVALID_MOTION_PLAN
+
+
+def test_radius_rules_without_geometry(model, planner):
+    with pytest.raises(LastBlendRadiusNotZero, match=r"items\[1\] \(LIN\)"):
+        planner.plan([lin(model, [0, 0.1, 0], 0.01, Q0), lin(model, [0, 0.1, -0.1], 0.01)])
+    with pytest.raises(NegativeBlendRadius, match=r"items\[0\] \(LIN\): blend_radius = -0.01"):
+        planner.plan([lin(model, [0, 0.1, 0], -0.01, Q0), lin(model, [0, 0.1, -0.1], 0.0)])
+
+
+def test_joint_space_blend_that_would_leave_the_joint_limits_is_an_error(model, planner):
+    # PTP 1 turns joint_1 onto its upper limit, PTP 2 then bends the wrist: the Bézier from the first path
+    # (heading up joint_1) to the second cuts the corner beyond the limit.
+    upper = model.upper[0]
+    q_corner = np.array([upper - 1e-6, 0.2, 0.1, 0.0, 0.8, 0.0])
+    items = [SequenceItem(MotionRequest(MotionType.PTP, q_corner - [0.3, 0, 0, 0, 0, 0], goal_position=q_corner), 0.01),
+             SequenceItem(MotionRequest(MotionType.PTP, None, goal_position=q_corner + [0, 0, 0, 0, 0.6, 0]), 0.0)]
+    with pytest.raises(BlendJointLimit, match=r"blend items\[0\] \(PTP\)-items\[1\] \(PTP\): joint_1 reaches "
+                                              r"[\d.]+ rad on the joint-space blend curve, beyond its upper limit") as err:
+        planner.plan(items)
+    assert isinstance(err.value, JointLimitViolation) and err.value.code == MoveItErrorCode.INVALID_ROBOT_STATE
+    # Stopped at the corner, the same motions are fine.
+    planner.plan([SequenceItem(items[0].request, 0.0), items[1]])
+
+
+def test_ptp_to_lin_blend_in_joint_space(model, planner):
+    q_corner = np.array([0.3, 0.2, 0.1, 0.0, 0.8, 0.0])
+    goal = fk(model, q_corner)
+    goal[:3, 3] += [0, 0, 0.1]
+    items = [SequenceItem(MotionRequest(MotionType.PTP, q_corner - [0.3, 0, 0, 0, 0, 0], goal_position=q_corner), 0.03),
+             SequenceItem(MotionRequest(MotionType.LIN, None, base_M_goal=goal, tcp_speed=0.2), 0.0)]
+    plan = planner.plan(items)
+    assert_guarantees(model, plan)
+    (blend,) = plan.guarantees.blends
+    assert 0.5 < blend.distance_ratio <= 1.0 + 1e-6 and blend.min_speed > 0.02
+
+
+def test_branch_change_inside_an_item_names_the_item(model, planner):
+    # joint_4 would have to pass its upper limit on the start branch (test_path's line), after a blended LIN.
+    qa, qb = np.array([0, 0.3, 0.2, 1.5, 0.8, 0]), np.array([0, 0.3, 0.2, 2.95, 0.8, 0])
+    before = fk(model, qa)
+    before[:3, 3] -= [0.0, 0.0, 0.05]
+    q_start = solve_ik(model, before, qa)
+    items = [SequenceItem(MotionRequest(MotionType.LIN, q_start, base_M_goal=fk(model, qa), tcp_speed=0.2), 0.01),
+             SequenceItem(MotionRequest(MotionType.LIN, None, base_M_goal=fk(model, qb), tcp_speed=0.2), 0.0)]
+    with pytest.raises(BranchChange, match=r"items\[1\] \(LIN\): waypoint \d+: the start branch \d leaves the joint "
+                                           r"limits") as err:
+        planner.plan(items)
+    assert isinstance(err.value, PathInvalid) and err.value.item == 1
+
+
+def test_bezier_matches_the_derivatives_of_its_control_polygon():
+    control = np.random.default_rng(0).normal(size=(6, 3))
+    np.testing.assert_allclose(bezier5(control, [0.0, 1.0]), control[[0, 5]], atol=1e-12)
+    np.testing.assert_allclose(bezier5(control, [0.0], 1)[0], 5 * (control[1] - control[0]), atol=1e-12)
+    np.testing.assert_allclose(bezier5(control, [1.0], 2)[0], 20 * (control[5] - 2 * control[4] + control[3]),
+                               atol=1e-12)
+    h = 1e-5
+    numeric = (bezier5(control, [0.3 + h]) - bezier5(control, [0.3 - h])) / (2 * h)
+    np.testing.assert_allclose(bezier5(control, [0.3], 1), numeric, atol=1e-6)
