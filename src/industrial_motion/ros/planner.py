@@ -87,6 +87,16 @@ class PlannerNode:
         self._scene_srv = rospy.Service("~apply_scene", ApplyScene, self._on_apply_scene)
         self._publish_markers()
 
+    @property
+    def lock(self):
+        """Held while planning or changing the scene (the ~plan_sequence service plans under it too)."""
+        return self._lock
+
+    def show_path(self, tcp_poses):
+        """Publish ``tcp_poses`` (K, 4, 4) as the last planned TCP path marker."""
+        self._last_path = tcp_poses
+        self._publish_markers()
+
     def _on_joint_state(self, raw):
         self._joint_state = raw
 
@@ -166,7 +176,7 @@ class PlannerNode:
             self._last_path = plan.tcp_poses
             self._publish_markers()
             if req.execute and len(res.trajectory.points) > 1:
-                self._execute(res.trajectory)
+                self.execute(res.trajectory)
             res.error_code = MoveItErrorCode.SUCCESS
             res.error_message = plan.detail
         except MotionError as exc:
@@ -174,7 +184,8 @@ class PlannerNode:
             rospy.logwarn("plan_motion failed (%d): %s", res.error_code, res.error_message)
         return res
 
-    def _execute(self, trajectory_msg):
+    def execute(self, trajectory_msg):
+        """Send a trajectory to the action server; return once accepted (ExecutionRejected otherwise)."""
         if self._client is None:
             self._client = actionlib.SimpleActionClient(self._action_ns, FollowJointTrajectoryAction)
         if not self._client.wait_for_server(rospy.Duration(SERVER_WAIT_TIMEOUT)):
