@@ -33,6 +33,8 @@ from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionReques
                                                     make_generators)
 from industrial_motion.planning.joint_path import PathInCollision, joint_path
 from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require
+from industrial_motion.model.kinematics.jacobian import jacobian_batch
+from industrial_motion.timing.grid import point_speed_cap
 from industrial_motion.timing.topp import time_parameterize
 from industrial_motion.timing.trajectory import JointTrajectory, TrajectorySamples, sample_at_period
 
@@ -44,6 +46,8 @@ CROSSING_BISECTIONS = 40
 JOINT_BLEND_SPEED = 1.0
 SHRINK = 0.8
 SHRINK_STEPS = 12
+#: Waypoints of a blend at which its speed bound is evaluated.
+BOUND_POINTS = 25
 
 
 class SequenceError(InvalidInput):
@@ -109,6 +113,9 @@ class Piece:
     distance : callable or None — distance (M,) m of TCP points (M, 3) from the programmed path (LIN / CIRC)
     junction : (3,) m and radius : m — of a blend
     branch : int or None — analytic IK branch of a Cartesian piece
+    speed_bound : float, m/s — of a blend, when the planner measures it: the smallest TCP speed over the blend's
+        waypoints of the maximum velocity curve of its timing (curvature, joint and Cartesian limits, commanded
+        speed), the most any timing could keep through it (NaN when not measured)
     """
 
     label: str
@@ -121,6 +128,7 @@ class Piece:
     junction: Optional[np.ndarray] = None
     radius: float = 0.0
     branch: Optional[int] = None
+    speed_bound: float = float("nan")
 
 
 def item_label(k, request):
@@ -377,10 +385,12 @@ class SequencePlanner:
     model : RobotModel
     scene : CollisionScene
     config : PlannerConfig
+    measure_speed_bounds : bool — also compute each blend's ``Piece.speed_bound`` (for the benchmark)
     """
 
-    def __init__(self, model, scene, config: PlannerConfig = PlannerConfig()):
+    def __init__(self, model, scene, config: PlannerConfig = PlannerConfig(), measure_speed_bounds=False):
         self.model, self.scene, self.config = model, scene, config
+        self.measure_speed_bounds = measure_speed_bounds
         self.generators = make_generators(model, scene, config)
 
     def plan(self, items: List[SequenceItem]) -> SequencePlan:
@@ -470,10 +480,22 @@ class SequencePlanner:
         constraint = (None if np.all(np.isinf(speeds)) else
                       PieceSpeedConstraint(length, angle, speeds, self.model.cartesian_limits))
         timed = time_parameterize(positions, self.model, vs, acs, cartesian=constraint)
+        if self.measure_speed_bounds:
+            for p in {p for p, piece in enumerate(group) if piece.blend}:
+                group[p].speed_bound = _speed_bound(self.model, timed, timed.path.knots[owner == p])
         samples = sample_at_period(timed.trajectory, self.config.output_period)
         s = timed.trajectory.path_state(samples.t)[0]
         interval = np.clip(np.searchsorted(timed.path.knots, s, side="right") - 1, 0, len(owner) - 2)
         return samples, owner[interval + 1], group, (vs, acs)
+
+
+def _speed_bound(model, timed, knots, points=BOUND_POINTS):
+    """Smallest TCP speed of the maximum velocity curve of ``timed`` at (up to ``points`` of) ``knots`` (rad)."""
+    s = knots[np.linspace(0, len(knots) - 1, min(points, len(knots))).astype(int)]
+    x_cap = np.array([point_speed_cap(timed.path, timed.constraints, s[i:i + 1]) for i in range(len(s))])
+    rate = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, timed.path(s))[:, :3], timed.path(s, 1)),
+                          axis=1)
+    return float(np.min(rate * np.sqrt(np.maximum(x_cap, 0.0))))
 
 
 def _unit(v):

@@ -86,6 +86,7 @@ class BlendReport:
     max_distance : float, m — largest TCP distance from the junction inside the blend
     min_speed : float, m/s — smallest TCP speed inside the blend
     programmed_speed : float, m/s — TCP speed limit of the blend (inf between two PTP)
+    speed_bound : float, m/s — Piece.speed_bound (NaN unless measured)
     """
 
     label: str
@@ -93,6 +94,7 @@ class BlendReport:
     max_distance: float
     min_speed: float
     programmed_speed: float
+    speed_bound: float = float("nan")
 
     @property
     def distance_ratio(self):
@@ -145,7 +147,8 @@ def measure(model, samples, piece_index, pieces, max_velocity, max_acceleration,
             speed = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, samples.positions[mask])[:, :3],
                                              samples.velocities[mask]), axis=1)
             distance = float(np.max(np.linalg.norm(points - piece.junction, axis=1)))
-            blends.append(BlendReport(piece.label, piece.radius, distance, float(speed.min()), piece.speed_limit))
+            blends.append(BlendReport(piece.label, piece.radius, distance, float(speed.min()), piece.speed_limit,
+                                      piece.speed_bound))
         elif piece.distance is not None:
             deviation = float(np.max(piece.distance(points)))
             if deviation > worst:
