@@ -165,3 +165,32 @@ def test_bezier_matches_the_derivatives_of_its_control_polygon():
     h = 1e-5
     numeric = (bezier5(control, [0.3 + h]) - bezier5(control, [0.3 - h])) / (2 * h)
     np.testing.assert_allclose(bezier5(control, [0.3], 1), numeric, atol=1e-6)
+
+
+def test_example_program_loads_and_plans_blended(model, planner):
+    import os
+    from industrial_motion.planning.program import load_program
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "config", "programs", "rectangle_circ.yaml")
+    items = load_program(path, model)
+    assert [i.request.motion_type for i in items] == [MotionType.LIN, MotionType.LIN, MotionType.CIRC, MotionType.LIN]
+    assert [i.blend_radius for i in items] == [0.02, 0.02, 0.02, 0.0]
+    plan = planner.plan(items)
+    assert_guarantees(model, plan)
+    assert len(plan.guarantees.blends) == 3
+    np.testing.assert_allclose(plan.tcp_poses[-1], fk(model, Q0), atol=1e-6)  # the loop closes
+
+
+@pytest.mark.parametrize("item, message", [
+    ({"type": "LIN", "offset": [0, 0.1, 0], "colour": 1}, r"items\[0\] has unknown keys \['colour'\]"),
+    ({"type": "LIN"}, r"items\[0\] needs exactly one of joints, position or offset"),
+    ({"type": "SPLINE", "offset": [0, 0.1, 0]}, r"items\[0\].type = 'SPLINE' must be PTP, LIN or CIRC"),
+    ({"type": "LIN", "offset": [0, 0.1]}, r"items\[0\].offset = \[0, 0.1\] must be 3 finite numbers"),
+    ({"type": "CIRC", "offset": [0, 0.1, 0]}, r"items\[0\] \(CIRC\) needs exactly one of interim"),
+    ({"type": "LIN", "offset": [0, 0.1, 0], "blend_radius": "big"}, r"items\[0\].blend_radius = 'big' must be"),
+])
+def test_program_errors_name_the_item_and_field(model, item, message):
+    from industrial_motion.planning.program import ProgramError, program_items
+
+    with pytest.raises(ProgramError, match=message):
+        program_items({"start": list(Q0), "items": [item]}, model)

@@ -27,7 +27,7 @@ import numpy as np
 
 from industrial_motion.errors import InvalidInput, JointLimitViolation, MotionError, MoveItErrorCode, PathInvalid
 from industrial_motion.model import rotations
-from industrial_motion.model.kinematics import fk, fk_batch
+from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
 from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, cut_parameter
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
@@ -261,6 +261,14 @@ class SequenceGeometry:
         return Piece(label, item.index, False, jp.positions, jp.poses, item.speed, piece.distance,
                      branch=jp.branch)
 
+    def junction_configuration(self, item, q_near):
+        """IK of a LIN / CIRC goal nearest to ``q_near`` (a configuration on the path near its end): the start
+        of the next item's programmed path, which a blend leaves before reaching."""
+        try:
+            return solve_ik(self.model, item.path.pose_at(1.0)[0], q_near)
+        except MotionError as err:
+            raise named(err, item.label, item.index) from None
+
     def ptp_piece(self, item):
         """The PTP polyline between its entry and exit crossings."""
         Q = item.waypoints
@@ -434,7 +442,7 @@ class SequencePlanner:
                 groups.append(group)
                 group, q_junction = [], q
             elif cur.cartesian:
-                q_junction = geo.cartesian_piece(cur, cur.exit, 1.0, q).positions[-1]
+                q_junction = geo.junction_configuration(cur, q)
             else:
                 q_junction = cur.waypoints[-1]
             prev = cur
