@@ -194,3 +194,26 @@ def test_program_errors_name_the_item_and_field(model, item, message):
 
     with pytest.raises(ProgramError, match=message):
         program_items({"start": list(Q0), "items": [item]}, model)
+
+
+def test_speed_plot_shows_the_stops_that_blending_removes(model, planner, tmp_path):
+    from industrial_motion.viz.sequence_plot import blend_spans, plot_sequence_speed, sequence_speed_figure, tcp_speed
+
+    blended = planner.plan(square(model, 0.02))
+    stopped = planner.plan(square(model, 0.0))
+    spans = blend_spans(blended)
+    assert len(spans) == 2 and all(a < b for a, b in spans)
+    fig = sequence_speed_figure(blended.trajectory.times, tcp_speed(model, blended.trajectory),
+                                stopped.trajectory.times, tcp_speed(model, stopped.trajectory), spans, 0.25)
+    (ax,) = fig.axes
+    stopped_line, blended_line = [line for line in ax.get_lines() if line.get_label() != "programmed speed"][:2]
+    t, v = blended_line.get_data()
+    inside = np.zeros_like(t, dtype=bool)
+    for a, b in spans:
+        inside |= (t >= a) & (t <= b)
+    assert np.min(v[inside]) > 100.0  # mm/s: no stop in a blend
+    t_stop, v_stop = stopped_line.get_data()
+    middle = (t_stop > 0.2) & (t_stop < t_stop[-1] - 0.2)
+    assert np.min(v_stop[middle]) < 1.0  # the stopped run halts at its junctions
+    out = plot_sequence_speed(model, blended, stopped, str(tmp_path / "speed.png"), programmed_speed=0.25)
+    assert (tmp_path / "speed.png").stat().st_size > 10000 and out.endswith("speed.png")

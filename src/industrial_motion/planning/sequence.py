@@ -365,6 +365,7 @@ class SequencePlan:
     tcp_poses : (M, 4, 4) array — TCP pose of each sample
     guarantees : SequenceGuarantees — measured on ``trajectory`` (sequence_check)
     pieces : tuple of Piece — the joint path in motion order
+    piece_of_sample : (M,) int array — index in ``pieces`` of each trajectory sample
     stops : int — junctions with radius 0 (the trajectory comes to rest there)
     planning_time, duration : float, s
     """
@@ -373,6 +374,7 @@ class SequencePlan:
     tcp_poses: np.ndarray
     guarantees: SequenceGuarantees
     pieces: Tuple[Piece, ...]
+    piece_of_sample: np.ndarray
     stops: int
     planning_time: float
     duration: float
@@ -421,7 +423,7 @@ class SequencePlanner:
         trajectory = JointTrajectory(self.model.joint_names, samples.t, samples.positions, samples.velocities,
                                      samples.accelerations)
         return SequencePlan(trajectory, fk_batch(self.model, samples.positions), guarantees, tuple(pieces),
-                            len(groups) - 1, time.perf_counter() - t_begin, float(samples.t[-1]))
+                            piece_index, len(groups) - 1, time.perf_counter() - t_begin, float(samples.t[-1]))
 
     def _pieces(self, items):
         """The pieces in motion order, split into groups at the stops (radius 0)."""

@@ -1,0 +1,61 @@
+"""TCP speed along a motion sequence, blended vs stopped at every junction (matplotlib, Agg, PNG).
+
+:func:`sequence_speed_figure` draws from arrays (time s, TCP speed m/s; shown in mm/s) with the blends of the
+blended run shaded; :func:`plot_sequence_speed` computes them from two
+:class:`~industrial_motion.planning.sequence.SequencePlan` of the same items and writes the PNG.
+"""
+import numpy as np
+
+from industrial_motion.model.kinematics.jacobian import jacobian_batch
+from industrial_motion.viz.plots import ACTUAL_COLOR, SET_COLOR, M_TO_MM, _array, _figure, _same_length, _save
+
+BLEND_COLOR = "#ffd8a8"  # shading of the blends
+
+
+def tcp_speed(model, trajectory):
+    """TCP speed (M,) m/s of a JointTrajectory: |v| of the twist J(q) q̇."""
+    jac = jacobian_batch(model, trajectory.positions)[:, :3]
+    return np.linalg.norm(np.einsum("mij,mj->mi", jac, trajectory.velocities), axis=1)
+
+
+def blend_spans(plan):
+    """(start, end) times in s of each blend of a SequencePlan."""
+    t = plan.trajectory.times
+    spans = []
+    for p, piece in enumerate(plan.pieces):
+        mask = plan.piece_of_sample == p
+        if piece.blend and np.any(mask):
+            spans.append((float(t[mask][0]), float(t[mask][-1])))
+    return spans
+
+
+def sequence_speed_figure(t_blended, speed_blended, t_stopped, speed_stopped, spans=(), programmed_speed=None,
+                          title="TCP speed along the sequence: blended vs stopped at every junction"):
+    """Figure with the two TCP speed curves over time; ``spans`` (start, end) s of the blends are shaded."""
+    t_b, v_b = _array("t_blended", t_blended, 1), _array("speed_blended", speed_blended, 1)
+    t_s, v_s = _array("t_stopped", t_stopped, 1), _array("speed_stopped", speed_stopped, 1)
+    _same_length("t_blended", t_b, "speed_blended", v_b)
+    _same_length("t_stopped", t_s, "speed_stopped", v_s)
+    fig = _figure(8.0, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    for k, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color=BLEND_COLOR, alpha=0.6, lw=0, label="blend" if k == 0 else None)
+    ax.plot(t_s, v_s * M_TO_MM, color=SET_COLOR, lw=1.2, label=f"stopped at junctions ({t_s[-1]:.2f} s)")
+    ax.plot(t_b, v_b * M_TO_MM, color=ACTUAL_COLOR, lw=1.4, label=f"blended ({t_b[-1]:.2f} s)")
+    if programmed_speed is not None:
+        ax.axhline(programmed_speed * M_TO_MM, color="#555555", lw=0.8, ls="--", label="programmed speed")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("TCP speed [mm/s]")
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower center")
+    fig.tight_layout()
+    return fig
+
+
+def plot_sequence_speed(model, blended, stopped, filename, programmed_speed=None, dpi=None):
+    """PNG of :func:`sequence_speed_figure` for two SequencePlans of the same items; returns ``filename``."""
+    fig = sequence_speed_figure(blended.trajectory.times, tcp_speed(model, blended.trajectory),
+                                stopped.trajectory.times, tcp_speed(model, stopped.trajectory),
+                                blend_spans(blended), programmed_speed)
+    return _save(fig, filename) if dpi is None else _save(fig, filename, dpi)
