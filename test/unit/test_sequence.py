@@ -217,3 +217,22 @@ def test_speed_plot_shows_the_stops_that_blending_removes(model, planner, tmp_pa
     assert np.min(v_stop[middle]) < 1.0  # the stopped run halts at its junctions
     out = plot_sequence_speed(model, blended, stopped, str(tmp_path / "speed.png"), programmed_speed=0.25)
     assert (tmp_path / "speed.png").stat().st_size > 10000 and out.endswith("speed.png")
+
+
+def test_program_becomes_a_plan_sequence_request(model):
+    import os
+    from industrial_motion.planning.program import load_program
+    from industrial_motion.ros.conversions import matrix_from_pose
+    from industrial_motion.ros.sequence_service import sequence_request
+
+    items = load_program(os.path.join(os.path.dirname(__file__), "..", "..", "config", "programs",
+                                      "rectangle_circ.yaml"), model)
+    req = sequence_request(items, model.joint_names, model.base_link, execute=True)
+    assert req.execute and list(req.start_state.position) == list(Q0)
+    assert [m.motion_type for m in req.items] == [1, 1, 2, 1]
+    assert [m.blend_radius for m in req.items] == [0.02, 0.02, 0.02, 0.0]
+    for msg, item in zip(req.items, items):
+        assert msg.goal_pose.header.frame_id == model.base_link
+        np.testing.assert_allclose(matrix_from_pose(msg.goal_pose.pose), item.request.base_M_goal, atol=1e-12)
+    p = req.items[2].circ_aux_point
+    np.testing.assert_allclose([p.x, p.y, p.z], items[2].request.aux_point)

@@ -11,10 +11,36 @@ import rospy
 
 from industrial_motion.errors import MotionError, MoveItErrorCode
 from industrial_motion.planning.sequence import SequenceItem, SequencePlanner, named
-from industrial_motion.ros.conversions import pose_array_from_matrices, trajectory_to_msg
+from industrial_motion.msg import MotionSequenceItem
+from industrial_motion.ros.conversions import pose_array_from_matrices, pose_from_matrix, trajectory_to_msg
 from industrial_motion.ros.error_codes import plan_error
-from industrial_motion.srv import PlanSequence, PlanSequenceResponse
+from industrial_motion.srv import PlanSequence, PlanSequenceRequest, PlanSequenceResponse
 from sensor_msgs.msg import JointState
+
+
+def sequence_request(items, joint_names, base_link, execute=False):
+    """PlanSequenceRequest of core SequenceItems (e.g. from ``planning.program.load_program``): poses and aux
+    points in ``base_link``; the first item's start_position, if any, becomes the start state."""
+    req = PlanSequenceRequest(execute=execute)
+    first = items[0].request.start_position if items else None
+    if first is not None:
+        req.start_state = JointState(name=list(joint_names), position=[float(v) for v in first])
+    for item in items:
+        r = item.request
+        msg = MotionSequenceItem(motion_type=int(r.motion_type), circ_aux_mode=int(r.aux_mode), tcp_speed=r.tcp_speed,
+                                 velocity_scaling=r.velocity_scaling, acceleration_scaling=r.acceleration_scaling,
+                                 planner_id=r.planner_id, planning_time=r.planning_time,
+                                 blend_radius=float(item.blend_radius))
+        if r.goal_position is not None:
+            msg.goal_joint_names = list(joint_names)
+            msg.goal_joint_positions = [float(v) for v in r.goal_position]
+        else:
+            msg.goal_pose.header.frame_id = base_link
+            msg.goal_pose.pose = pose_from_matrix(r.base_M_goal)
+        if r.aux_point is not None:
+            msg.circ_aux_point.x, msg.circ_aux_point.y, msg.circ_aux_point.z = (float(v) for v in r.aux_point)
+        req.items.append(msg)
+    return req
 
 
 class _ItemRequest:
