@@ -92,7 +92,7 @@ def run(n, seed, timing_n):
     failures = collections.Counter()
     per_mix = collections.Counter()
     ok_mix = collections.Counter()
-    blend_ratio, outside, speed_prog, speed_bound, cycle = [], [], [], [], []
+    blend_ratio, outside, speed_prog, speed_bound, speed_joint, cycle = [], [], [], [], [], []
     limit_violations = stamps_bad = 0
     for _ in range(n):
         mix = list(MIXES)[rng.integers(len(MIXES))]
@@ -110,30 +110,36 @@ def run(n, seed, timing_n):
         limit_violations += int(not g.limits.ok or g.position_excess > 0.0)
         stamps_bad += int(not g.stamps_increasing)
         for b in g.blends:
-            if np.isfinite(b.programmed_speed):
+            if np.isfinite(b.programmed_speed) and "(PTP)" not in b.label:
                 speed_prog.append(b.speed_ratio)
                 speed_bound.append(b.min_speed / min(b.speed_bound, b.programmed_speed))
+            elif np.isfinite(b.programmed_speed):
+                speed_joint.append(b.speed_ratio)
         try:
             cycle.append((plan.duration, planner.plan(stopped).duration))
         except MotionError as err:
             failures["stopped variant: " + type(err).__name__] += 1
     return dict(n=n, failures=failures, per_mix=per_mix, ok_mix=ok_mix, blend_ratio=blend_ratio, outside=outside,
-                speed_prog=speed_prog, speed_bound=speed_bound, cycle=cycle, limit_violations=limit_violations,
+                speed_prog=speed_prog, speed_bound=speed_bound, speed_joint=speed_joint, cycle=cycle, limit_violations=limit_violations,
                 stamps_bad=stamps_bad, timing=planning_times(model, scene, rng, timing_n))
 
 
 def planning_times(model, scene, rng, count):
-    """Wall time of plan() for ``count`` successful random 4-item LIN/CIRC sequences, s."""
+    """Wall and CPU time of plan() for ``count`` successful random 4-item LIN/CIRC sequences, blended and
+    stopped at every junction (= the items planned one by one), s: rows (wall, cpu, wall stopped, cpu stopped)."""
     planner = SequencePlanner(model, scene)
     times = []
     while len(times) < count:
-        blended, _, _ = random_program(rng, model, 4, ["LIN/LIN", "LIN/CIRC"][len(times) % 2])
-        t0 = time.perf_counter()
+        blended, stopped, _ = random_program(rng, model, 4, ["LIN/LIN", "LIN/CIRC"][len(times) % 2])
+        row = []
         try:
-            planner.plan(blended)
+            for items in (blended, stopped):
+                t0, c0 = time.perf_counter(), time.process_time()
+                planner.plan(items)
+                row += [time.perf_counter() - t0, time.process_time() - c0]
         except MotionError:
             continue
-        times.append(time.perf_counter() - t0)
+        times.append(row)
     return times
 
 
@@ -152,21 +158,27 @@ def report(r):
     print(f"| sequences with a joint limit exceeded at 1 kHz | {r['limit_violations']} |")
     print(f"| sequences with strictly increasing stamps | {100.0 * (ok - r['stamps_bad']) / max(ok, 1):.1f} % |")
     sp, sb = np.array(r["speed_prog"]), np.array(r["speed_bound"])
-    print(f"| blends (LIN/CIRC speed) | {len(sp)} |")
+    print(f"| LIN/CIRC-LIN/CIRC blends (Cartesian) | {len(sp)} |")
     print(f"| min TCP speed in blend / programmed: min, p5, median | {_pct(sp, 0):.3f}, {_pct(sp, 5):.3f}, "
           f"{_pct(sp, 50):.3f} |")
     print(f"| blends at >= 80 % of programmed speed | {100.0 * np.mean(sp >= 0.8):.1f} % |")
     print(f"| min TCP speed in blend / min(programmed, MVC bound): min, p5, median | {_pct(sb, 0):.3f}, "
           f"{_pct(sb, 5):.3f}, {_pct(sb, 50):.3f} |")
     print(f"| blends at >= 80 % of min(programmed, MVC bound) | {100.0 * np.mean(sb >= 0.8):.1f} % |")
+    sj = np.array(r["speed_joint"])
+    print(f"| PTP-LIN blends (joint space) | {len(sj)} |")
+    print(f"| min TCP speed in PTP-LIN blend / LIN speed: min, p5, median | {_pct(sj, 0):.3f}, {_pct(sj, 5):.3f}, "
+          f"{_pct(sj, 50):.3f} |")
     cyc = np.array(r["cycle"])
     if len(cyc):
         print(f"| cycle time blended / stopped: median, min, max | {np.median(cyc[:, 0] / cyc[:, 1]):.3f}, "
               f"{np.min(cyc[:, 0] / cyc[:, 1]):.3f}, {np.max(cyc[:, 0] / cyc[:, 1]):.3f} |")
         print(f"| cycle time total blended vs stopped | {cyc[:, 0].sum():.1f} s vs {cyc[:, 1].sum():.1f} s |")
     t = np.array(r["timing"]) * 1e3
-    print(f"| planning time 4-item LIN/CIRC ({len(t)}): median, p95 | {np.median(t):.0f} ms, "
-          f"{np.percentile(t, 95):.0f} ms (target <= 100 ms) |")
+    for column, what in ((0, "wall"), (1, "CPU"), (2, "wall, stopped at every junction"),
+                         (3, "CPU, stopped at every junction")):
+        print(f"| planning time 4-item LIN/CIRC ({len(t)}), {what}: median, p95 | {np.median(t[:, column]):.0f} ms, "
+              f"{np.percentile(t[:, column], 95):.0f} ms |")
 
 
 def main():

@@ -28,7 +28,7 @@ import numpy as np
 from industrial_motion.errors import InvalidInput, JointLimitViolation, MotionError, MoveItErrorCode, PathInvalid
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
-from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, cut_parameter
+from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, curve_frame, cut_parameter
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
 from industrial_motion.planning.joint_path import PathInCollision, joint_path
@@ -109,9 +109,11 @@ class Piece:
     item : int — index of the item (of the first item of a blend)
     blend : bool
     positions : (K, n) rad; poses : (K, 4, 4) — ideal (Cartesian) or FK (joint-space) TCP poses
-    speed_limit : float, m/s — TCP speed limit (inf for a PTP)
+    speed_limit : float, m/s — TCP speed limit of the timing (inf for a PTP and a joint-space blend: joint
+        limits only, as a PTP; the LIN / CIRC after it still starts at most at its speed)
     distance : callable or None — distance (M,) m of TCP points (M, 3) from the programmed path (LIN / CIRC)
     junction : (3,) m and radius : m — of a blend
+    programmed_speed : float, m/s — of a blend, the smaller commanded speed of its LIN / CIRC neighbours
     branch : int or None — analytic IK branch of a Cartesian piece
     speed_bound : float, m/s — of a blend, when the planner measures it: the smallest TCP speed over the blend's
         waypoints of the maximum velocity curve of its timing (curvature, joint and Cartesian limits, commanded
@@ -129,6 +131,7 @@ class Piece:
     radius: float = 0.0
     branch: Optional[int] = None
     speed_bound: float = float("nan")
+    programmed_speed: float = float("nan")
 
 
 def item_label(k, request):
@@ -261,6 +264,14 @@ class SequenceGeometry:
         return Piece(label, item.index, False, jp.positions, jp.poses, item.speed, piece.distance,
                      branch=jp.branch)
 
+    def joint_tangent(self, item, u, q):
+        """Unit joint-space direction (n,) of a LIN / CIRC at ``u`` (configuration ``q``): J(q)⁻¹ [dp/du; ω/du]."""
+        path = item.path
+        _, tangent, _ = curve_frame(path, u)
+        rotation = path.orientation.at(u)[0] @ path.orientation.rotvec
+        twist = np.concatenate([tangent * path.length, rotation])
+        return _unit(np.linalg.solve(jacobian_batch(self.model, q[None])[0], twist))
+
     def junction_configuration(self, item, q_near):
         """IK of a LIN / CIRC goal nearest to ``q_near`` (a configuration on the path near its end): the start
         of the next item's programmed path, which a blend leaves before reaching."""
@@ -304,7 +315,7 @@ class SequenceGeometry:
         except MotionError as err:
             raise named(err, label, a.index) from None
         return Piece(label, a.index, True, jp.positions, jp.poses, min(a.speed, b.speed),
-                     junction=blend.junction, radius=a.radius, branch=jp.branch)
+                     junction=blend.junction, radius=a.radius, branch=jp.branch, programmed_speed=min(a.speed, b.speed))
 
     def joint_blend(self, a, b, q_a, tangent_a, q_b, tangent_b):
         """The joint-space blend between ``q_a`` (leaving item a) and ``q_b`` (joining item b)."""
@@ -321,8 +332,8 @@ class SequenceGeometry:
             raise named(BlendFailed(f"no joint-space blend of radius {a.radius} m keeps the TCP inside its sphere"),
                         label, a.index)
         self._check_joint_blend(blend.positions, label, a.index)
-        return Piece(label, a.index, True, blend.positions, poses, min(a.speed, b.speed), junction=junction,
-                     radius=a.radius)
+        return Piece(label, a.index, True, blend.positions, poses, np.inf, junction=junction, radius=a.radius,
+                     programmed_speed=min(a.speed, b.speed))
 
     def _check_joint_blend(self, Q, label, index):
         model = self.model
@@ -468,12 +479,13 @@ class SequencePlanner:
         if a.cartesian and b.cartesian:
             return geo.cartesian_blend(a, b, before[-1])
         if a.cartesian:
-            q_a, tangent_a = before[-1], _unit(before[-1] - before[-2])
+            q_a = before[-1]
+            tangent_a = geo.joint_tangent(a, a.exit, q_a)
         else:
             q_a, _, tangent_a = a.exit
         if b.cartesian:
-            approach = geo.cartesian_piece(b, 0.0, b.entry, q_junction).positions
-            q_b, tangent_b = approach[-1], _unit(approach[-1] - approach[-2])
+            q_b = geo.cartesian_piece(b, 0.0, b.entry, q_junction).positions[-1]
+            tangent_b = geo.joint_tangent(b, b.entry, q_b)
         else:
             q_b, _, tangent_b = b.entry
         return geo.joint_blend(a, b, q_a, tangent_a, q_b, tangent_b)

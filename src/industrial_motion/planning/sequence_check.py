@@ -85,7 +85,8 @@ class BlendReport:
     radius : float, m
     max_distance : float, m — largest TCP distance from the junction inside the blend
     min_speed : float, m/s — smallest TCP speed inside the blend
-    programmed_speed : float, m/s — TCP speed limit of the blend (inf between two PTP)
+    programmed_speed : float, m/s — smaller commanded speed of the blend's LIN / CIRC neighbours (inf or NaN
+        between two PTP)
     speed_bound : float, m/s — Piece.speed_bound (NaN unless measured)
     """
 
@@ -102,7 +103,7 @@ class BlendReport:
 
     @property
     def speed_ratio(self):
-        return self.min_speed / self.programmed_speed if np.isfinite(self.programmed_speed) else np.nan
+        return self.min_speed / self.programmed_speed if np.isfinite(self.programmed_speed) else float("nan")
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ def measure(model, samples, piece_index, pieces, max_velocity, max_acceleration,
             speed = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, samples.positions[mask])[:, :3],
                                              samples.velocities[mask]), axis=1)
             distance = float(np.max(np.linalg.norm(points - piece.junction, axis=1)))
-            blends.append(BlendReport(piece.label, piece.radius, distance, float(speed.min()), piece.speed_limit,
+            blends.append(BlendReport(piece.label, piece.radius, distance, float(speed.min()), piece.programmed_speed,
                                       piece.speed_bound))
         elif piece.distance is not None:
             deviation = float(np.max(piece.distance(points)))
