@@ -37,6 +37,9 @@ SPEED_FACTOR = 2.0
 #: d is multiplied by this while a blend leaves its sphere, at most SHRINK_STEPS times.
 SHRINK = 0.8
 SHRINK_STEPS = 12
+#: A blend is sampled with at least this many segments, however short: the cubic spline of the timing must
+#: follow its turn, not cut it (3 samples of a 10 mm PTP-LIN blend put the next LIN 0.19 mm off, measured).
+BLEND_SEGMENTS = 32
 #: m: the sphere test accepts this round-off.
 SPHERE_TOLERANCE = 1e-9
 
@@ -91,9 +94,10 @@ def cut_parameter(path, radius, at_end):
     return 1.0 - fraction if at_end else fraction
 
 
-def _sampled(piece, max_step, max_angle_step):
-    """Fill ``u`` and ``poses`` of a piece: uniform in u with steps of at most max_step / max_angle_step."""
-    n = max(segment_count(piece.length, max_step), segment_count(piece.rotation, max_angle_step))
+def _sampled(piece, max_step, max_angle_step, minimum=1):
+    """Fill ``u`` and ``poses`` of a piece: uniform in u with steps of at most max_step / max_angle_step and at
+    least ``minimum`` segments."""
+    n = max(segment_count(piece.length, max_step), segment_count(piece.rotation, max_angle_step), minimum)
     u = np.linspace(0.0, 1.0, n + 1)
     object.__setattr__(piece, "u", u)
     object.__setattr__(piece, "poses", piece.pose_at(u))
@@ -199,7 +203,7 @@ class CartesianBlend:
         rot = blend._orientation(t)
         angle = float(np.sum(Rotation.from_matrix(np.swapaxes(rot[:-1], 1, 2) @ rot[1:]).magnitude()))
         object.__setattr__(blend, "rotation", angle)
-        return _sampled(blend, max_step, max_angle_step)
+        return _sampled(blend, max_step, max_angle_step, BLEND_SEGMENTS)
 
     def _orientation(self, t):
         """Orientations (M, 3, 3) at Bézier parameters t: slerp by smoothstep between the two paths' laws."""
@@ -244,5 +248,5 @@ class JointBlend:
         control = np.stack([q_a, p1, q_a + 2.0 * speed * tangent_a / 5.0,
                             q_b - 2.0 * speed * tangent_b / 5.0, p4, q_b])
         polygon = float(np.sum(np.linalg.norm(np.diff(control, axis=0), axis=1)))
-        t = np.linspace(0.0, 1.0, segment_count(polygon, max_joint_step) + 1)
+        t = np.linspace(0.0, 1.0, max(segment_count(polygon, max_joint_step), BLEND_SEGMENTS) + 1)
         return cls(control, bezier5(control, t))
