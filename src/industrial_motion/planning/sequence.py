@@ -31,7 +31,7 @@ from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
 from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, curve_frame, cut_parameter
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
-from industrial_motion.planning.joint_path import PathInCollision, joint_path
+from industrial_motion.planning.joint_path import BranchChange, PathInCollision, joint_path
 from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.timing.grid import point_speed_cap
@@ -105,7 +105,7 @@ class Piece:
 
     Attributes
     ----------
-    label : str — "items[2] (LIN)" or "blend items[1]-items[2]"
+    label : str — "items[2] (LIN)" or "blend items[1] (LIN)-items[2] (CIRC)"
     item : int — index of the item (of the first item of a blend)
     blend : bool
     positions : (K, n) rad; poses : (K, 4, 4) — ideal (Cartesian) or FK (joint-space) TCP poses
@@ -448,8 +448,10 @@ class SequencePlanner:
             cur.exit = geo.cut(cur, cur.radius, at_end=True)
             if prev is not None and prev.radius > 0.0:
                 group.append(self._blend(geo, prev, cur, group[-1].positions, q_junction))
+                _check_branch(group)
                 q = group[-1].positions[-1]
             group.append(self._main_piece(geo, prev, cur, q))
+            _check_branch(group)
             q = group[-1].positions[-1]
             if cur.radius == 0.0:
                 groups.append(group)
@@ -518,6 +520,21 @@ def _speed_bound(model, timed, knots, points=BOUND_POINTS):
     rate = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, timed.path(s))[:, :3], timed.path(s, 1)),
                           axis=1)
     return float(np.min(rate * np.sqrt(np.maximum(x_cap, 0.0))))
+
+
+def _check_branch(group):
+    """BranchChange if the last piece of ``group`` is solved on another analytic IK branch than the LIN / CIRC
+    pieces and blends before it (back to the last PTP or joint-space blend, which may change the branch)."""
+    last = group[-1]
+    if last.branch is None:
+        return
+    for piece in reversed(group[:-1]):
+        if piece.branch is None:
+            return
+        if piece.branch != last.branch:
+            raise named(BranchChange(f"solved on IK branch {last.branch}, {piece.label} on branch {piece.branch}: "
+                                     f"a branch change is not allowed between LIN / CIRC and their blends"),
+                        last.label, last.item)
 
 
 def _unit(v):
