@@ -22,3 +22,19 @@ float64 cycle_period_mean # s, measured
 float64 cycle_period_p99  # s
 float64 cycle_period_max  # s
 float64 cycle_jitter_max  # s, max |period - nominal|
+# One time base: the cycle counter above is the clock of execution. Rows of a chunk are played at
+# first_cycle + cycle_offset (a late start from rest delays the trajectory instead of cutting it).
+int64 cycle_offset
+# The last few trajectories started (oldest first, same index in the three arrays):
+uint64[] started_trajectory_ids
+uint64[] started_first_cycles   # SetpointChunk.first_cycle of its first chunk (what the server asked)
+uint64[] started_cycles         # cycle at which the hardware really played its row 0
+# Delivery margin of moving chunks, cycles: first_cycle + cycle_offset minus the next cycle to be
+# played when the chunk arrived (>= 0 in time, < 0 late). Minimum since start and the last chunk.
+int64 delivery_margin_min
+int64 delivery_margin_last
+# Gaps of the cyclic exchange (time between consecutive cycles with valid process data; for sim,
+# between consecutive simulated cycles): counts above 2 ms and 10 ms and the longest, s.
+uint64 gaps_over_2ms
+uint64 gaps_over_10ms
+float64 longest_gap

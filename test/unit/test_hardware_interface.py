@@ -336,6 +336,28 @@ def test_late_chunk_starting_from_rest_is_delayed_and_later_chunks_keep_the_offs
     np.testing.assert_allclose(p[:60], motion)  # nothing skipped, nothing replayed
     assert buf.cycle_offset == 5 and buf.late_chunks == 1
     assert sps[0].trajectory_id == 4
+    fields = buf.status_fields()
+    # Asked for cycle 15, played at 20 (the first cycle after the chunk arrived); margins are
+    # counted against the writer's timeline: 15 - 20 for the first chunk, 45 + 5 - 20 for the second.
+    assert (fields["started_trajectory_ids"], fields["started_first_cycles"], fields["started_cycles"]) == \
+        ((4,), (15,), (20,))
+    assert (fields["delivery_margin_min"], fields["delivery_margin_last"], fields["cycle_offset"]) == (-5, 30, 5)
+
+
+def test_starts_report_each_trajectory_once_and_keep_the_last_few():
+    buf = SetpointBuffer(NAMES, PERIOD, AMAX)
+    play(buf, range(0, 5))
+    played = 5
+    for k in range(1, 12):
+        first = 100 * k
+        buf.write_chunk(first, ramp_rows(np.zeros(3), [0.1, 0, 0], 10), None, k)
+        buf.write_chunk(first + 10, np.zeros((10, 3)), None, k)   # a second chunk of the same trajectory
+        play(buf, range(played, first + 20))
+        played = first + 20
+    starts = buf.starts
+    assert [s.trajectory_id for s in starts] == list(range(4, 12))
+    assert all(s.first_cycle == s.played_cycle == 100 * s.trajectory_id for s in starts)
+    assert buf.status_fields()["delivery_margin_min"] == 80
 
 
 def test_late_chunk_while_moving_skips_its_past_rows():

@@ -1,4 +1,5 @@
 """Message <-> core conversions and the one error mapping (message classes only, no ROS master)."""
+import dataclasses
 import numpy as np
 import pytest
 import rospy
@@ -107,6 +108,22 @@ def test_status_message_carries_every_field():
     msg = status_to_msg(st)
     assert (msg.cycle, msg.buffer_depth, msg.underrun, msg.underrun_count) == (99, 5, True, 2)
     assert msg.header.stamp.to_sec() == pytest.approx(12.5) and list(msg.slave_al_states) == [8]
+
+
+def test_status_message_has_every_dataclass_field_with_its_value():
+    st = HardwareStatusData(stamp=1.0, hardware="ethercat", cycle=7, cycle_offset=-3, started_trajectory_ids=(4, 5),
+                            started_first_cycles=(100, 200), started_cycles=(103, 260), delivery_margin_min=-60,
+                            delivery_margin_last=290, gaps_over_2ms=11, gaps_over_10ms=2, longest_gap=0.0215)
+    msg = status_to_msg(st)
+    for f in dataclasses.fields(HardwareStatusData):
+        if f.name == "stamp":
+            continue
+        value = getattr(msg, f.name)
+        expected = getattr(st, f.name)
+        if isinstance(expected, tuple):
+            assert list(value) == list(expected), f.name
+        else:
+            assert value == expected, f.name
 
 
 def test_error_mapping_uses_the_codes_the_exceptions_carry():

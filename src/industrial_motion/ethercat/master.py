@@ -47,7 +47,8 @@ from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, Setpoint, SetpointBuffer, periods_from_ring)
+                                                  JointStateData, Setpoint, SetpointBuffer, GapCounter,
+                                                  periods_from_ring)
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 
 try:  # pysoem is a hard requirement of the master, but importing this module must not need it
@@ -353,6 +354,7 @@ class EthercatMaster(HardwareInterface):
         self._bus = None
         self._expected_wkc = 0
         self._timing = _CycleTiming(self._period_ns)
+        self._gaps = GapCounter()
         self._sleeper = _AbsoluteSleeper()
         self._errors: "queue.SimpleQueue[BusFault]" = queue.SimpleQueue()
         self._lock = threading.Lock()          # guards the published snapshots below
@@ -458,7 +460,8 @@ class EthercatMaster(HardwareInterface):
             drive_error_codes=tuple(int(c) for c in self._error_codes),
             slave_al_states=al_states, slave_al_status_codes=al_codes,
             lost_frames=self.lost_frames, deadline_misses=self.deadline_misses,
-            cycle_period_mean=t.mean, cycle_period_p99=t.p99, cycle_period_max=t.max, cycle_jitter_max=t.jitter_max)
+            cycle_period_mean=t.mean, cycle_period_p99=t.p99, cycle_period_max=t.max, cycle_jitter_max=t.jitter_max,
+            **self._buffer.status_fields(), **self._gaps.status_fields())
 
     @property
     def fault(self) -> Optional[BusFault]:
@@ -792,6 +795,7 @@ class EthercatMaster(HardwareInterface):
                 self._decode_inputs()
         elif wkc == self._expected_wkc:
             self._bad_streak = 0
+            self._gaps.record(time.monotonic())
             self._decode_inputs()
         else:
             self.lost_frames += 1

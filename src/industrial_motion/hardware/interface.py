@@ -39,6 +39,10 @@ VELOCITY_AT_REST = 1e-9
 PERIOD_RELATIVE_TOLERANCE = 1e-6
 #: Number of cycle periods kept by :class:`CycleStatistics` for the p99 estimate.
 CYCLE_STATISTICS_WINDOW = 10000
+#: Trajectories whose start (requested and played cycle) ``HardwareStatus.started_*`` reports.
+STARTED_HISTORY = 8
+#: s, gaps in the cyclic exchange counted by ``HardwareStatus.gaps_over_2ms`` / ``gaps_over_10ms``.
+GAP_THRESHOLDS = (2e-3, 10e-3)
 
 
 @dataclass(frozen=True)
@@ -239,6 +243,58 @@ class HardwareStatusData:
     cycle_period_p99: float = 0.0      # s
     cycle_period_max: float = 0.0      # s
     cycle_jitter_max: float = 0.0      # s
+    cycle_offset: int = 0              # cycles; rows are played at first_cycle + cycle_offset
+    started_trajectory_ids: Tuple[int, ...] = ()
+    started_first_cycles: Tuple[int, ...] = ()   # cycle the writer asked for row 0
+    started_cycles: Tuple[int, ...] = ()         # cycle row 0 was really played at
+    delivery_margin_min: int = 0       # cycles, over every moving chunk since start; < 0 = late
+    delivery_margin_last: int = 0      # cycles, of the last moving chunk
+    gaps_over_2ms: int = 0
+    gaps_over_10ms: int = 0
+    longest_gap: float = 0.0           # s
+
+
+@dataclass(frozen=True)
+class TrajectoryStart:
+    """Where a trajectory's row 0 was asked for and where it was played (bus cycles)."""
+
+    trajectory_id: int
+    first_cycle: int      # SetpointChunk.first_cycle of its first chunk
+    played_cycle: int     # cycle at which the hardware played its row 0
+
+
+class GapCounter:
+    """Gaps of the cyclic exchange: time between consecutive cycles with valid process data.
+
+    ``record(now)`` is called once per good cycle (s, monotonic); a gap longer than each of
+    :data:`GAP_THRESHOLDS` is counted, and the longest is kept. O(1), no allocation.
+    """
+
+    def __init__(self):
+        self._last = None
+        self.over_2ms = 0
+        self.over_10ms = 0
+        self.longest = 0.0
+
+    def record(self, now) -> float:
+        """Register a good cycle at ``now``; returns the gap since the previous one (s, 0 at first)."""
+        gap = 0.0 if self._last is None else now - self._last
+        self._last = now
+        if gap > GAP_THRESHOLDS[0]:
+            self.over_2ms += 1
+            if gap > GAP_THRESHOLDS[1]:
+                self.over_10ms += 1
+            if gap > self.longest:
+                self.longest = gap
+        return gap
+
+    def status_fields(self) -> dict:
+        """``HardwareStatusData`` keyword arguments of the gap counts."""
+        return dict(gaps_over_2ms=self.over_2ms, gaps_over_10ms=self.over_10ms, longest_gap=self.longest)
+
+    def restart(self):
+        """Forget the previous cycle (after a pause on purpose, e.g. a reset): no gap is counted."""
+        self._last = None
 
 
 class SetpointBuffer:
@@ -285,6 +341,12 @@ class SetpointBuffer:
         self.late_chunks = 0
         #: Cycles by which chunks are delayed after a late start from rest (see ``_place``).
         self.cycle_offset = 0
+        #: Delivery margin of moving chunks (cycles between arrival and the play of row 0, before
+        #: any delay of ``_place``; < 0 = late): minimum since construction and last.
+        self.delivery_margin_min = None
+        self.delivery_margin_last = None
+        self._requested = {}          # trajectory_id -> first_cycle of its first chunk (not yet played)
+        self._starts = []             # TrajectoryStart, newest last, at most STARTED_HISTORY
 
     # ------------------------------------------------------------------ writer side
     def write_chunk(self, first_cycle, positions, velocities=None, trajectory_id=0):
@@ -324,6 +386,7 @@ class SetpointBuffer:
             raise InvalidInput(f"SetpointChunk first_cycle {first_cycle} must be >= 0")
         ids = np.full(pos.shape[0], int(trajectory_id), dtype=np.uint64)
         with self._lock:
+            self._note_delivery(first_cycle, int(trajectory_id))
             first_cycle = self._place(first_cycle, pos[0])
             # Drop rows already played, then the rows at or after first_cycle.
             played = 0 if self._last is None else self._last.cycle + 1 - self._first
@@ -351,6 +414,46 @@ class SetpointBuffer:
                     self._pos, self._vel, self._ids = pos, vel, ids
             self._stop = None
             self._underrun = False
+
+    def _note_delivery(self, first_cycle, trajectory_id):
+        """Delivery margin and requested start of a chunk (lock held; id 0 = hold, not counted)."""
+        if trajectory_id == 0:
+            return
+        if trajectory_id not in self._requested and all(s.trajectory_id != trajectory_id for s in self._starts):
+            if len(self._requested) >= STARTED_HISTORY:
+                self._requested.pop(next(iter(self._requested)))
+            self._requested[trajectory_id] = first_cycle
+        if self._last is None:
+            return
+        margin = first_cycle + self.cycle_offset - (self._last.cycle + 1)
+        self.delivery_margin_last = margin
+        if self.delivery_margin_min is None or margin < self.delivery_margin_min:
+            self.delivery_margin_min = margin
+
+    def _note_start(self, sp):
+        """Record the cycle a trajectory's first row is played at (lock held)."""
+        requested = self._requested.pop(sp.trajectory_id, None)
+        if requested is None:
+            return
+        self._starts.append(TrajectoryStart(sp.trajectory_id, requested, sp.cycle))
+        del self._starts[:-STARTED_HISTORY]
+
+    def status_fields(self) -> dict:
+        """``HardwareStatusData`` keyword arguments of the offset, the starts and the delivery margin."""
+        with self._lock:
+            starts = tuple(self._starts)
+            return dict(cycle_offset=int(self.cycle_offset),
+                        started_trajectory_ids=tuple(s.trajectory_id for s in starts),
+                        started_first_cycles=tuple(s.first_cycle for s in starts),
+                        started_cycles=tuple(s.played_cycle for s in starts),
+                        delivery_margin_min=int(self.delivery_margin_min or 0),
+                        delivery_margin_last=int(self.delivery_margin_last or 0))
+
+    @property
+    def starts(self) -> Tuple[TrajectoryStart, ...]:
+        """The last :data:`STARTED_HISTORY` trajectory starts, oldest first."""
+        with self._lock:
+            return tuple(self._starts)
 
     def _place(self, first_cycle, first_position):
         """Bus cycle of a chunk's row 0 (lock held): ``first_cycle`` plus the current cycle offset.
@@ -444,6 +547,8 @@ class SetpointBuffer:
                 else:
                     v = v.copy()
                 sp = Setpoint(cycle, p, v, int(self._ids[k]), False)
+                if sp.trajectory_id and sp.trajectory_id != last.trajectory_id:
+                    self._note_start(sp)
             else:
                 sp = self._dry_setpoint(cycle, last)
             self._last = sp

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.hardware.interface import (CycleStatistics, HardwareInterface, HardwareStatusData,
+from industrial_motion.hardware.interface import (CycleStatistics, GapCounter, HardwareInterface, HardwareStatusData,
                                                   JointStateData, Setpoint, SetpointBuffer)
 
 #: Hz, default position-loop bandwidth of the simulated drives.
@@ -141,6 +141,7 @@ class SimulatedHardware(HardwareInterface):
         self._epoch = clock()  # stamp of cycle 0; stamp(c) = epoch + c * period
         self._last_setpoint = None
         self._stats = CycleStatistics(self._period)
+        self._gaps = GapCounter()
         self._thread = None
         self._running = threading.Event()
         self._state = self._snapshot()
@@ -185,7 +186,8 @@ class SimulatedHardware(HardwareInterface):
             underrun_count=self._buffer.underrun_count, fault=False, fault_message="",
             joint_names=self._joint_names, drive_states=(state,) * n, drive_error_codes=(0,) * n,
             deadline_misses=self._stats.deadline_misses, cycle_period_mean=mean, cycle_period_p99=p99,
-            cycle_period_max=pmax, cycle_jitter_max=jitter)
+            cycle_period_max=pmax, cycle_jitter_max=jitter, **self._buffer.status_fields(),
+            **self._gaps.status_fields())
 
     def cycle_periods_since(self, cycle):
         """Start-to-start periods of the executed cycles from index ``cycle`` on, as measured by the
@@ -237,7 +239,9 @@ class SimulatedHardware(HardwareInterface):
                 with self._lock:
                     self._epoch = self._clock() - self._cycle * self._period
             while next_time <= now:
-                self._stats.tick(time.monotonic())
+                tick = time.monotonic()
+                self._stats.tick(tick)
+                self._gaps.record(tick)
                 self.run_cycle()
                 next_time += self._period
             time.sleep(max(0.0, next_time - time.monotonic()))

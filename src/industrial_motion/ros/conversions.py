@@ -154,13 +154,18 @@ def status_to_msg(status: HardwareStatusData):
     msg.header.stamp = rospy.Time.from_sec(status.stamp)
     for name in ("hardware", "cycle", "period", "buffer_depth", "trajectory_id", "moving", "underrun",
                  "underrun_count", "fault", "fault_message", "lost_frames", "deadline_misses",
-                 "cycle_period_mean", "cycle_period_p99", "cycle_period_max", "cycle_jitter_max"):
+                 "cycle_period_mean", "cycle_period_p99", "cycle_period_max", "cycle_jitter_max",
+                 "cycle_offset", "delivery_margin_min", "delivery_margin_last", "gaps_over_2ms", "gaps_over_10ms",
+                 "longest_gap"):
         setattr(msg, name, getattr(status, name))
     msg.joint_names = list(status.joint_names)
     msg.drive_states = list(status.drive_states)
     msg.drive_error_codes = [int(c) for c in status.drive_error_codes]
     msg.slave_al_states = bytes(int(c) for c in status.slave_al_states)
     msg.slave_al_status_codes = [int(c) for c in status.slave_al_status_codes]
+    msg.started_trajectory_ids = [int(c) for c in status.started_trajectory_ids]
+    msg.started_first_cycles = [int(c) for c in status.started_first_cycles]
+    msg.started_cycles = [int(c) for c in status.started_cycles]
     return msg
 
 
