@@ -8,8 +8,9 @@ cycle_period: 0.001         # s, bus cycle = SYNC0 period = 0x60C2
 distributed_clocks:
   enabled: true
   sync0_shift: 0.0005       # s, SYNC0 fires this long after the frame passes (half a cycle)
-fault_cycles: 5             # consecutive cycles with a wrong working counter / no frame -> fault (the Python
-                            # emulator stalls up to ~3 ms on this shared machine; 3 is usual on an RT host)
+bus_timeout: 0.05           # s without valid process data -> fault; shorter gaps (host stalls, late or lost
+                            # frames) are counted in hardware/status, never a fault. Below the SM watchdog
+                            # (100 ms), above the 10-27 ms stalls of a non-RT VM; 5-10 ms on a PREEMPT_RT host.
 receive_timeout: 0.0007     # s, wait for the process-data frame
 poll_receive: true          # non-blocking socket: a lost frame costs receive_timeout, not a 4 ms jiffy
 state_timeout: 5.0          # s, INIT -> PRE-OP -> SAFE-OP -> OP

@@ -195,7 +195,7 @@ def test_padding_entries_take_space_but_no_field():
     ({"cycle_period": -0.001}, r"cycle_period = -0.001 must be >= 1e-05"),
     ({"distributed_clocks": {"enabled": True, "sync0_shift": 0.002}}, r"sync0_shift = 0.002 s must be < cycle_period"),
     ({"receive_timeout": 0.0015}, r"receive_timeout = 0.0015 s must be < cycle_period"),
-    ({"fault_cycles": 0}, r"fault_cycles = 0 must be >= 1"),
+    ({"bus_timeout": 0.0015}, r"bus_timeout = 0.0015 s must be > 2 cycle_period"),
     ({"interface": ""}, r"interface = '' must be a network interface name"),
     ({"slaves": []}, r"slaves = \[\] must be a non-empty list"),
     ({"bogus": 1}, r"unknown keys \['bogus'\]"),

@@ -110,6 +110,20 @@ class Rig:
         return first, positions
 
 
+def wait_at_rest(rig, joints, timeout=3.0, hold_cycles=200):
+    """Wait until the emulated drives ``joints`` are at rest (velocity actual 0), then for
+    ``hold_cycles`` more frames reached the emulator; returns (actual before, actual after) in rad."""
+    def at_rest():
+        snap = rig.bus.snapshot()
+        return all(abs(snap[k].velocity_actual) < 1.0 for k in joints)  # counts/s
+    assert wait_for(at_rest, timeout), f"drives {list(joints)} did not come to rest"
+    before, _, _ = rig.drives()
+    frames = rig.bus.stats().frames_received
+    assert wait_for(lambda: rig.bus.stats().frames_received >= frames + hold_cycles, timeout)
+    after, _, _ = rig.drives()
+    return before, after
+
+
 def wait_for(predicate, timeout, step=0.002):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -226,14 +240,55 @@ def test_setpoint_beyond_joint_limit_is_refused(rig):
     fault = wait_for(lambda: master.fault, 3.0)
     assert fault is not None and fault.cause is FaultCause.JOINT_LIMIT and fault.joint == "joint_5", fault
     assert "slave 5 'j5_drive'" in fault.message() and "outside" in fault.message()
-    time.sleep(0.5)
-    actual_a, _, _ = rig.drives()
-    time.sleep(0.1)
-    actual_b, _, _ = rig.drives()
+    actual_a, actual_b = wait_at_rest(rig, range(N))
     # a controlled stop from at most max_velocity within max_acceleration: braking distance v^2 / 2a
     braking = limits.max_velocity[4] ** 2 / (2 * limits.max_acceleration[4])
     assert upper[4] - 0.01 < actual_b[4] <= upper[4] + braking
     np.testing.assert_allclose(actual_b, actual_a, atol=1e-6)  # at rest, holding
+
+
+# ---------------------------------------------------------------- stalls
+def _move_through_a_stall(rig, stall):
+    """A fast move (peak 1.875 rad/s of the 2 rad/s limit) with a stall of the cycle injected mid-motion."""
+    master = rig.start()
+    delta = np.array([0.5, -0.5, 0.5, -0.5, 0.5, -0.5])
+    first, positions = rig.move(delta, duration=0.5)
+    assert wait_for(lambda: master.read().cycle > first + 200, 3.0)  # mid-motion, near peak velocity
+    gaps_before = master.status().gaps_over_2ms
+    master.inject_stall(stall)
+    return master, first, positions, gaps_before
+
+
+@pytest.mark.parametrize("stall", [0.005, 0.020])
+def test_a_stall_shorter_than_the_bus_timeout_is_counted_and_the_motion_continues_without_a_step(rig, stall):
+    master, first, positions, gaps_before = _move_through_a_stall(rig, stall)
+    assert wait_for(lambda: master.status().gaps_over_2ms > gaps_before, 2.0)
+    status = master.status()
+    assert status.longest_gap >= stall
+    end = first + len(positions) + 300
+    assert wait_for(lambda: master.read().cycle > end or master.fault, 5.0)
+    # no fault: neither the master's step check nor the drives' own (0x8612 reference limit)
+    assert master.fault is None, master.fault.message()
+    actual, target, states = rig.drives()
+    assert states == ["OPERATION_ENABLED"] * N and all(s.error_code == 0 for s in rig.bus.snapshot())
+    # every row played in order: the drives end where the trajectory ends
+    np.testing.assert_allclose(target, positions[-1], atol=1e-6)
+    np.testing.assert_allclose(actual, positions[-1], atol=FINAL_TOLERANCE)
+
+
+def test_a_stall_longer_than_the_bus_timeout_is_a_fault_and_a_clean_stop(rig):
+    assert rig.config.bus_timeout < 0.060
+    master, first, positions, _ = _move_through_a_stall(rig, 0.060)
+    fault = wait_for(lambda: master.fault, 2.0)
+    # judged by time: the stall itself, or the first frame after it not answered in time
+    assert fault is not None and fault.cause in (FaultCause.PROCESS_DATA_TIMEOUT, FaultCause.NO_FRAME), fault
+    assert "> bus_timeout 50.0 ms" in fault.message(), fault.message()
+    # a clean stop: the drives ramp to rest (no drive fault) short of the end, and hold
+    held_a, held_b = wait_at_rest(rig, range(N))
+    np.testing.assert_allclose(held_b, held_a, atol=1e-6)
+    assert np.all(np.abs(held_b - positions[-1]) > 1e-3)
+    assert [s.cia402_state for s in rig.bus.snapshot()] == ["OPERATION_ENABLED"] * N
+    assert master.reset().success
 
 
 # ---------------------------------------------------------------- faults
@@ -261,7 +316,8 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     after = master.status().cycle  # the injection took effect between these two cycles
     fault = wait_for(lambda: master.fault, 2.0)
     assert fault is not None, f"{name} not detected"
-    allowed = {"fault": cfg.fault_cycles, "drive": 2, "frozen": cfg.encoder_frozen_cycles}[budget]
+    # bus faults are judged by time (bus_timeout); the cycle counter stands still without valid data
+    allowed = {"fault": 1, "drive": 2, "frozen": cfg.encoder_frozen_cycles}[budget]
     # + 2 cycles: outputs staged one cycle ahead, inputs of the injection cycle sampled at the next frame
     assert fault.cycle - after <= allowed + 2, (
         f"{name}: detected at cycle {fault.cycle}, injected during cycles {before}..{after}, budget {allowed}")
@@ -275,13 +331,10 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     status = master.status()
     assert status.fault and not status.moving
     # the others hold: at rest and constant (ground truth from the emulator)
-    time.sleep(0.4)
-    held_a, _, states = rig.drives()
-    time.sleep(0.2)
-    held_b, _, _ = rig.drives()
     others = [k for k in range(N) if k != slave - 1] if kind != FaultKind.DROP_FRAMES else list(range(N))
     if kind == FaultKind.UNPLUG:
         others = list(range(slave - 1))  # slaves behind the unplugged one lost their frames too
+    held_a, held_b = wait_at_rest(rig, others)
     np.testing.assert_allclose(held_b[others], held_a[others], atol=1e-6)
     # the motion was stopped: no drive reached the end of the trajectory
     assert np.all(np.abs(held_b - positions[-1]) > 1e-3)

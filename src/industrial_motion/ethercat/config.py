@@ -8,7 +8,7 @@ Layout of the yaml file (every key of ``drive_defaults`` may be overridden per s
     interface: eth1             # NIC the master opens (raw socket, EtherType 0x88A4)
     cycle_period: 0.001         # s
     distributed_clocks: {enabled: true, sync0_shift: 0.0}   # s
-    fault_cycles: 3             # consecutive bad cycles (WKC / no frame) before a fault
+    bus_timeout: 0.05           # s without valid process data (WKC / no frame / stall) -> fault
     drive_defaults:
       encoder_counts_per_rev: 1048576
       gear_ratio: 100           # motor revolutions per joint revolution; "121/3" allowed
@@ -45,8 +45,11 @@ from industrial_motion.ethercat import cia402
 
 #: s. Default bus cycle period.
 DEFAULT_CYCLE_PERIOD = 0.001
-#: Consecutive cycles with a wrong working counter or no frame before the master faults.
-DEFAULT_FAULT_CYCLES = 3
+#: s. Time without valid process data (wrong working counter, no frame, or no cycle run at all
+#: because the host stalled) after which the master faults. Shorter gaps are counted and reported,
+#: never a fault. Well below the drives' SM watchdog (ESC 0x0420 reset value: 100 ms), above the
+#: 10-27 ms scheduling stalls of an ordinary (non-PREEMPT_RT) virtual machine.
+DEFAULT_BUS_TIMEOUT = 0.05
 #: Fraction of the cycle period the master waits for the process-data frame to return.
 DEFAULT_RECEIVE_TIMEOUT_FRACTION = 0.7
 #: s. Time allowed for all slaves to reach a requested AL state.
@@ -225,7 +228,7 @@ class EthercatConfig:
     cycle_period: float
     dc_enabled: bool
     sync0_shift: float
-    fault_cycles: int
+    bus_timeout: float
     receive_timeout: float
     state_timeout: float
     enable_timeout: float
@@ -402,7 +405,7 @@ DEFAULT_TX_PDO = {"index": 0x1A00, "entries": [[cia402.STATUSWORD, 0, 16], [cia4
 
 _SLAVE_KEYS = {"name", "joint", "vendor_id", "product_code", "encoder_counts_per_rev", "gear_ratio", "direction",
                "home_offset_counts", "following_error_window_counts", "rx_pdo", "tx_pdo", "startup_sdos"}
-_TOP_KEYS = {"interface", "cycle_period", "distributed_clocks", "fault_cycles", "receive_timeout", "state_timeout",
+_TOP_KEYS = {"interface", "cycle_period", "distributed_clocks", "bus_timeout", "receive_timeout", "state_timeout",
              "enable_timeout", "encoder_frozen_cycles", "encoder_frozen_min_counts", "spin_margin",
              "realtime_priority", "step_limit_margin", "poll_receive", "drive_defaults", "slaves"}
 
@@ -536,6 +539,9 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
                              0.0, low_open=True)
     if receive_timeout >= period:
         raise EthercatConfigError(f"receive_timeout = {receive_timeout} s must be < cycle_period {period} s")
+    bus_timeout = _float("bus_timeout", raw.get("bus_timeout", DEFAULT_BUS_TIMEOUT), 0.0, high=1.0)
+    if bus_timeout <= 2.0 * period:
+        raise EthercatConfigError(f"bus_timeout = {bus_timeout} s must be > 2 cycle_period = {2.0 * period} s")
     defaults = raw.get("drive_defaults", {}) or {}
     if not isinstance(defaults, dict) or set(defaults) - _SLAVE_KEYS:
         raise EthercatConfigError(f"drive_defaults keys {sorted(defaults) if isinstance(defaults, dict) else defaults!r}"
@@ -558,7 +564,7 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
     return EthercatConfig(
         poll_receive=poll_receive,
         interface=interface, cycle_period=period, dc_enabled=dc_enabled, sync0_shift=shift,
-        fault_cycles=_int("fault_cycles", raw.get("fault_cycles", DEFAULT_FAULT_CYCLES), 1),
+        bus_timeout=bus_timeout,
         receive_timeout=receive_timeout,
         state_timeout=_float("state_timeout", raw.get("state_timeout", DEFAULT_STATE_TIMEOUT), 0.0, low_open=True),
         enable_timeout=_float("enable_timeout", raw.get("enable_timeout", DEFAULT_ENABLE_TIMEOUT), 0.0, low_open=True),

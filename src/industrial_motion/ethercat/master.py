@@ -125,6 +125,7 @@ class FaultCause(enum.Enum):
     ENCODER_FROZEN = "encoder frozen"
     JOINT_LIMIT = "setpoint beyond joint limit"
     STEP_LIMIT = "setpoint step beyond velocity limit"
+    PROCESS_DATA_TIMEOUT = "process data timeout"
     INTERNAL = "internal error of the cycle"
 
 
@@ -355,6 +356,10 @@ class EthercatMaster(HardwareInterface):
         self._expected_wkc = 0
         self._timing = _CycleTiming(self._period_ns)
         self._gaps = GapCounter()
+        self._last_valid = 0.0                  # s, monotonic time of the last valid process data
+        self._watched = False                   # bus health watched (ENABLING / RUNNING, no fault)
+        self._stall_request = 0.0               # s, injected stall the cycle thread sleeps once
+        self._stamp = self._epoch               # s, clock at the last valid cycle
         self._sleeper = _AbsoluteSleeper()
         self._errors: "queue.SimpleQueue[BusFault]" = queue.SimpleQueue()
         self._lock = threading.Lock()          # guards the published snapshots below
@@ -422,9 +427,12 @@ class EthercatMaster(HardwareInterface):
         """How the cycle thread is scheduled ('SCHED_FIFO <prio>' or why not) and receives."""
         return self._realtime + (", polling receive" if self._receive_polling else ", blocking receive")
 
-    def stamp_of(self, cycle) -> float:
-        """Nominal time of ``cycle`` on the clock given at construction, s."""
-        return self._epoch + cycle * self.config.cycle_period
+    def inject_stall(self, seconds) -> None:
+        """Let the cycle thread sleep ``seconds`` once before its next exchange: a host stall of
+        the cyclic path, on purpose (tests and benches of the bus-timeout rule)."""
+        if not (math.isfinite(seconds) and 0.0 < seconds <= 1.0):
+            raise InvalidInput(f"inject_stall seconds = {seconds} must be in (0, 1] s")
+        self._stall_request = float(seconds)
 
     def read(self) -> JointStateData:
         with self._lock:
@@ -442,7 +450,8 @@ class EthercatMaster(HardwareInterface):
         with self._lock:
             fault = self._fault
             al_states, al_codes = tuple(self._al_states), tuple(self._al_status_codes)
-        cycle = self._cycle
+            state = self._state
+        cycle = state.cycle  # with its stamp: the last cycle with valid process data
         sp = self._last_setpoint
         now = time.monotonic()
         t = self._status_timing
@@ -451,7 +460,7 @@ class EthercatMaster(HardwareInterface):
             t = self._status_timing = self.timing(STATUS_TIMING_WINDOW)
             self._status_timing_time = now
         return HardwareStatusData(
-            stamp=self.stamp_of(cycle), hardware="ethercat", cycle=cycle, period=self.config.cycle_period,
+            stamp=state.stamp, hardware="ethercat", cycle=cycle, period=self.config.cycle_period,
             buffer_depth=self._buffer.depth(cycle), trajectory_id=0 if sp is None else sp.trajectory_id,
             moving=bool(sp is not None and sp.moving and self._mode is _Mode.RUNNING),
             underrun=self._buffer.underrun, underrun_count=self._buffer.underrun_count,
@@ -740,24 +749,28 @@ class EthercatMaster(HardwareInterface):
                     pass
             else:
                 self._sleeper.sleep_until(deadline)
+            stall, self._stall_request = self._stall_request, 0.0
+            if stall:
+                time.sleep(stall)  # injected host stall (inject_stall): the cycle is not run meanwhile
             now = time.monotonic_ns()
             late = now - deadline
             if late > miss_ns:
                 self.deadline_misses += 1
-                if late >= period_ns:  # whole periods lost: keep cycle numbers = bus time
-                    skipped = late // period_ns
-                    deadline += skipped * period_ns
-                    self._cycle += int(skipped)
+                if late >= period_ns:  # whole periods lost: back on the time grid (DC), one exchange
+                    deadline += (late // period_ns) * period_ns
             self._timing.record(now)
             bus.send_processdata(release_gil=True)
             wkc = bus.receive_processdata(self._receive_timeout_us, release_gil=True)
             received = time.monotonic_ns()
             try:
-                self._process(wkc)
+                # The cycle counter is the clock of execution: it advances only on a cycle with valid
+                # process data, so after a gap the next row follows the last one sent (no skipped rows).
+                if self._process(wkc, received):
+                    self._cycle += 1
             except Exception as exc:  # the cyclic path never throws: hold and report
                 self._raise_fault(BusFault(self._cycle, FaultCause.INTERNAL, detail=f"{type(exc).__name__}: {exc}"))
+                self._cycle += 1
             self._timing.record_work(received - now, time.monotonic_ns() - received)
-            self._cycle += 1
             deadline += period_ns + self._dc_correction(bus)
 
     def _dc_correction(self, bus):
@@ -785,32 +798,50 @@ class EthercatMaster(HardwareInterface):
         self._dc_offset_ns = max(-limit, min(limit, offset))
         return self._dc_offset_ns
 
-    def _process(self, wkc):
-        """Everything of one cycle after the frame came back (or not)."""
+    def _process(self, wkc, now_ns) -> bool:
+        """Everything of one cycle after the frame came back (or not); True when the inputs were valid.
+
+        Bus health is judged by time (``config.bus_timeout``): a cycle without valid process data
+        only counts (``lost_frames``); the fault comes when the last valid data is older than the
+        timeout, or when valid data arrives after a longer gap (the drives went without setpoints
+        that long). Gaps above 2 / 10 ms are counted by the gap counter either way.
+        """
         n = self._n
         mode = self._mode
+        now = now_ns * 1e-9
         if mode is _Mode.SAFEOP:
             # SAFE-OP slaves read inputs but ignore outputs: the working counter lacks 2 per slave.
-            if wkc >= self._expected_wkc - 2 * n:
-                self._decode_inputs()
-        elif wkc == self._expected_wkc:
+            valid = wkc >= self._expected_wkc - 2 * n
+        else:
+            valid = wkc == self._expected_wkc
+        watched = mode in (_Mode.RUNNING, _Mode.ENABLING) and self.fault is None
+        if watched and not self._watched:
+            self._last_valid = now  # the timeout runs from the start of the watch (enable, reset)
+        self._watched = watched
+        silent = now - self._last_valid
+        if valid:
             self._bad_streak = 0
-            self._gaps.record(time.monotonic())
+            self._gaps.record(now)
+            self._last_valid = now
+            if silent > self.config.bus_timeout and watched:
+                self._raise_fault(BusFault(self._cycle, FaultCause.PROCESS_DATA_TIMEOUT,
+                                           detail=f"no valid process data for {silent * 1e3:.1f} ms "
+                                                  f"> bus_timeout {self.config.bus_timeout * 1e3:.1f} ms"))
             self._decode_inputs()
         else:
             self.lost_frames += 1
             self._bad_streak += 1
-            if self._bad_streak >= self.config.fault_cycles and mode in (_Mode.RUNNING, _Mode.ENABLING) \
-                    and self.fault is None:
-                self._raise_fault(self._working_counter_fault(wkc))
+            if silent > self.config.bus_timeout and watched:
+                self._raise_fault(self._working_counter_fault(wkc, silent))
             # Inputs of this cycle are not trusted: keep the last measurement. A latched fault keeps
             # ramping the drives that still receive outputs; otherwise outputs are resent unchanged.
             if self._mode is _Mode.FAULTED and self._measured:
                 self._faulted_step(self._states)
                 self._stage_outputs()
-            return
+                return True
+            return False
         if not self._measured:
-            return
+            return True
         states = self._states
         if mode is _Mode.SAFEOP:
             self._target_counts = self._counts.copy()
@@ -828,6 +859,7 @@ class EthercatMaster(HardwareInterface):
             self._target_counts = self._counts.copy()
         self._stage_outputs()
         self._publish_state()
+        return True
 
     def _decode_inputs(self):
         decode = cia402.decode_state
@@ -998,7 +1030,8 @@ class EthercatMaster(HardwareInterface):
             slave.output = pack(*out)
 
     def _publish_state(self):
-        state = JointStateData(self.stamp_of(self._cycle), self._cycle, self.config.joint_names,
+        self._stamp = self._clock()
+        state = JointStateData(self._stamp, self._cycle, self.config.joint_names,
                                self._position, self._velocity, np.zeros(self._n))
         with self._lock:
             self._state = state
@@ -1008,12 +1041,13 @@ class EthercatMaster(HardwareInterface):
         s = self.config.slaves[k]
         return BusFault(self._cycle, cause, k, s.name, s.joint, error_code=int(self._error_codes[k]), detail=detail)
 
-    def _working_counter_fault(self, wkc) -> BusFault:
+    def _working_counter_fault(self, wkc, silent) -> BusFault:
         cfg = self.config
+        window = (f"for {silent * 1e3:.1f} ms > bus_timeout {cfg.bus_timeout * 1e3:.1f} ms "
+                  f"({self._bad_streak} consecutive cycles)")
         if wkc == EC_NOFRAME:
-            return BusFault(self._cycle, FaultCause.NO_FRAME,
-                            detail=f"no process-data frame came back for {self._bad_streak} consecutive cycles")
-        detail = f"working counter {wkc} != {self._expected_wkc} for {self._bad_streak} consecutive cycles"
+            return BusFault(self._cycle, FaultCause.NO_FRAME, detail=f"no process-data frame came back {window}")
+        detail = f"working counter {wkc} != {self._expected_wkc} {window}"
         per_slave = self._expected_wkc // len(cfg.slaves) if self._expected_wkc % len(cfg.slaves) == 0 else 0
         if per_slave and 0 <= wkc < self._expected_wkc and wkc % per_slave == 0:
             # Line topology: slaves answer in order, so the first silent slave is at wkc / per_slave.
