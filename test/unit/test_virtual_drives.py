@@ -13,7 +13,6 @@ import pytest
 
 pysoem = pytest.importorskip("pysoem")
 
-from industrial_motion.ethercat.virtual import veth  # noqa: E402
 from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess, load_drive_descriptions  # noqa: E402
 from industrial_motion.ethercat.virtual.coe import SdoAbortCode  # noqa: E402
 from industrial_motion.ethercat.virtual.drive import (  # noqa: E402
@@ -21,6 +20,7 @@ from industrial_motion.ethercat.virtual.drive import (  # noqa: E402
     IDENTITY, MODE_CSP, SCRATCH_BUFFER, SERVO_MODEL_DESCRIPTION, SM_OUTPUT_PARAMETER, STATUSWORD, TXPDO_ASSIGN,
     TXPDO_MAPPING)
 from industrial_motion.ethercat.virtual.esc import AlStatusCode  # noqa: E402
+from veth_pair import veth_pair  # noqa: E402
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="needs root for veth and raw sockets")
 
@@ -30,30 +30,25 @@ RX = struct.Struct("<HiB")  # controlword, target position, modes of operation (
 TX = struct.Struct("<HiiiHb")  # statusword, position, velocity, following error, error code, mode display
 PERIOD = 0.001  # s
 RECEIVE_TIMEOUT_US = 2000
+OP_TIMEOUT = 20.0  # s
 # Real ESCs answer in hardware whatever the host load; the emulator's bus thread gets SCHED_FIFO so
 # the other processes of this shared machine cannot make it miss SOEM's timeouts.
 EMULATOR_RT_PRIORITY = 10
-_counter = [0]
-
-
-def _names():
-    _counter[0] += 1
-    tag = f"{os.getpid() % 10000:04d}{_counter[0]:02d}"
-    return f"vdrv{tag}m", f"vdrv{tag}s"
 
 
 class Rig:
     """veth pair + emulator process + pysoem master."""
 
     def __init__(self):
-        self.master_if, self.slave_if = _names()
-        self.pair = veth.create(self.master_if, self.slave_if)
+        self._veth = veth_pair("vdrv")
+        self.pair = self._veth.__enter__()
+        self.master_if, self.slave_if = self.pair.master_if, self.pair.slave_if
         self.descriptions = load_drive_descriptions(CONFIG)
         try:
             self.bus = VirtualBusProcess(self.descriptions, self.slave_if,
                                          realtime_priority=EMULATOR_RT_PRIORITY).start()
         except Exception:
-            veth.remove(self.pair)
+            self._veth.__exit__(None, None, None)
             raise
         self.master = pysoem.Master()
         self.master.open(self.master_if)
@@ -63,7 +58,7 @@ class Rig:
             self.master.close()
         finally:
             self.bus.stop()
-            veth.remove(self.pair)
+            self._veth.__exit__(None, None, None)
 
     # -- helpers a user's master would have
     def to_safe_op(self):
@@ -75,11 +70,12 @@ class Rig:
         self.to_safe_op()
         self.master.state = pysoem.OP_STATE
         self.master.write_state()
-        for _ in range(100):
+        deadline = time.monotonic() + OP_TIMEOUT  # generous: a loaded host stalls the cycles
+        while time.monotonic() < deadline:
             self.cycle()
             if self.master.state_check(pysoem.OP_STATE, 1000) == pysoem.OP_STATE:
                 return
-        raise AssertionError("slaves did not reach OP")
+        raise AssertionError(f"slaves did not reach OP within {OP_TIMEOUT} s")
 
     def cycle(self):
         self.master.send_processdata()
@@ -144,9 +140,11 @@ def test_all_slaves_reach_op_and_process_data_wkc_is_expected(rig):
     assert all(s.al_state_name == "OP" for s in rig.bus.snapshot())
 
 
-def test_safe_op_process_data_wkc_counts_inputs_only(rig):
+def test_safe_op_process_data_wkc_counts_outputs_and_inputs(rig):
     rig.to_safe_op()
-    assert rig.cycle() == N_SLAVES  # SM2 stays closed until OP (ETG.1000.6), inputs +1 each
+    # SM2 and SM3 open on PRE-OP -> SAFE-OP (ETG.1000.6 6.4.1): LRW +1 read, +2 write per slave
+    assert rig.cycle() == rig.master.expected_wkc == 3 * N_SLAVES
+    assert all(s.cia402_state == "SWITCH_ON_DISABLED" for s in rig.bus.snapshot())
 
 
 def test_config_dc_and_sync0_activation(rig):
@@ -359,8 +357,7 @@ def test_sm_watchdog_expiry_drops_to_safe_op_and_faults_drive(rig):
     rig.to_op()
     rig.enable()
     time.sleep(0.25)  # > 100 ms process data watchdog (0x0400 / 0x0420 reset values)
-    wkc = rig.cycle()
-    assert wkc == N_SLAVES  # outputs no longer accepted: -2 per slave
+    assert rig.cycle() == rig.master.expected_wkc  # SAFE-OP keeps SM2 open: accepted, not applied
     rig.master.read_state()
     for s in rig.master.slaves:
         assert s.state == pysoem.SAFEOP_STATE | pysoem.STATE_ERROR

@@ -10,53 +10,29 @@ import time
 
 import pytest
 
-from industrial_motion.ethercat.virtual import veth
-from industrial_motion.ethercat.virtual.bus import ETH_P_ECAT, VirtualBusProcess, load_drive_descriptions
+from ethercat_frames import APRD, APWR, ARMW, BRD, ETH_P_ECAT, FPRD, FPRW, SRC_MAC, datagram, frame, parse
+from industrial_motion.ethercat.virtual.bus import VirtualBusProcess, load_drive_descriptions
+from veth_pair import veth_pair
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="needs root for veth and raw sockets")
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "..", "config", "virtual_drives.yaml")
 N = 6
-SRC_MAC = b"\x01\x01\x01\x01\x01\x01"  # SOEM's primary source MAC
-APRD, APWR, FPRD, FPRW, BRD, BWR, ARMW = 1, 2, 4, 6, 7, 8, 13
-
-
-def datagram(cmd, adp, ado, data, index=0x42, more=True):
-    length = len(data) | (0x8000 if more else 0)
-    return struct.pack("<BBHHHH", cmd, index, adp & 0xFFFF, ado, length, 0) + data + b"\x00\x00"
-
-
-def frame(*dgs):
-    payload = b"".join(dgs)
-    return (b"\xff" * 6 + SRC_MAC + struct.pack(">H", ETH_P_ECAT) + struct.pack("<H", len(payload) | 0x1000)
-            + payload).ljust(60, b"\x00")
-
-
-def parse(raw):
-    """[(cmd, adp, ado, data, wkc)] of a returned frame."""
-    out, pos = [], 16
-    while True:
-        cmd, _idx, adp, ado, length, _irq = struct.unpack_from("<BBHHHH", raw, pos)
-        n = length & 0x7FF
-        data = raw[pos + 10:pos + 10 + n]
-        wkc = struct.unpack_from("<H", raw, pos + 10 + n)[0]
-        out.append((cmd, adp, ado, data, wkc))
-        pos += 12 + n
-        if not length & 0x8000:
-            return out
 
 
 @pytest.fixture
 def wire():
-    tag = f"{os.getpid() % 10000:04d}"
-    master_if, slave_if = f"vdrvw{tag}m", f"vdrvw{tag}s"
-    pair = veth.create(master_if, slave_if)
+    with veth_pair("vdrvw") as pair:
+        yield from _wire(pair)
+
+
+def _wire(pair):
     bus = None
     sock = None
     try:
-        bus = VirtualBusProcess(load_drive_descriptions(CONFIG), slave_if, realtime_priority=10).start()
+        bus = VirtualBusProcess(load_drive_descriptions(CONFIG), pair.slave_if, realtime_priority=10).start()
         sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ECAT))
-        sock.bind((master_if, ETH_P_ECAT))
+        sock.bind((pair.master_if, ETH_P_ECAT))
         sock.settimeout(0.2)
 
         def exchange(raw):
@@ -77,7 +53,6 @@ def wire():
             sock.close()
         if bus is not None:
             bus.stop()
-        veth.remove(pair)
 
 
 def test_master_receives_exactly_one_processed_frame_with_source_mac_bit_set(wire):
@@ -100,8 +75,8 @@ def test_working_counters_and_auto_increment_in_one_frame(wire):
         datagram(APRD, 1 - (N + 1), 0x0000, b"\x00\x00", more=False))  # nobody at position N+1
     (brd, mid, last, apwr, fprd, nobody), = [parse(r) for r in exchange(raw)]
     assert brd[4] == N and brd[1] == N and struct.unpack("<H", brd[3])[0] == 0x0211
-    assert mid[4] == 1 and struct.unpack("<H", mid[3])[0] == 0x5A31  # ports 0 and 1 open, link + com
-    assert last[4] == 1 and struct.unpack("<H", last[3])[0] == 0x5611  # port 1 closed (loop)
+    assert mid[4] == 1 and struct.unpack("<H", mid[3])[0] == 0x5A33  # PDI up, watchdog reloaded, ports 0/1 open
+    assert last[4] == 1 and struct.unpack("<H", last[3])[0] == 0x5613  # port 1 closed (loop)
     assert apwr[4] == 1 and apwr[1] == (1 - 2 + N) & 0xFFFF  # ADP incremented by every slave
     assert fprd[4] == 1 and struct.unpack("<H", fprd[3])[0] == 0x2222
     assert nobody[4] == 0

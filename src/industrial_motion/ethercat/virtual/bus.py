@@ -10,7 +10,7 @@ Frames it sent itself (``PACKET_OUTGOING``) are ignored.
 
 Commands: APRD/APWR/APRW (ADP == 0 after the increments of the slaves before), FPRD/FPWR/FPRW
 (ADP == station address 0x0010), BRD/BWR/BRW (every slave; BRD ORs the slaves' data), LRD/LWR/LRW
-(through the FMMUs; LRW counts +1 read, +2 write per slave), ARMW/FRMW (the addressed slave reads,
+(through the FMMUs; per slave LRD +1, LWR +1, LRW +1 read and +2 write), ARMW/FRMW (the addressed slave reads,
 every other slave writes, +1 each). Work that a slave's firmware does between frames (CoE mailbox,
 drive control cycles, SM watchdog) runs after the response was sent, so it never adds to the round
 trip.
@@ -397,6 +397,7 @@ class VirtualBus:
                     for more in drive.sdo.pending_responses:  # fragments of an SDO information answer
                         esc.post_mailbox(more)
                     drive.sdo.pending_responses.clear()
+            esc.refill_mailbox()
             drive.service(esc, now)  # SYNC0 cycles due so far run with the previous outputs
             esc.service(now)  # then the outputs of this frame are handed to the drive
 
@@ -487,10 +488,12 @@ class VirtualBus:
         """LRD/LWR/LRW through the FMMUs of every slave; returns the WKC increment.
 
         Byte-granular FMMUs (start bit 0, end bit 7), which SOEM programs for byte-oriented
-        slaves. Per slave +1 if an input FMMU mapped, +2 if an output FMMU mapped.
+        slaves. ETG.1000.4 5.4.3: per slave +1 if an input FMMU mapped; if an output FMMU mapped,
+        +1 for LWR and +2 for LRW (its write part).
         """
         lend = laddr + length
         inc = 0
+        write_inc = 2 if do_read else 1
         for esc in chain:
             mem = esc.mem
             if do_write and esc.outputs_enabled:
@@ -503,7 +506,7 @@ class VirtualBus:
                         mem[p:p + hi - lo] = buf[f:f + hi - lo]
                         esc.outputs_written = True
                         esc.last_output_ns = now
-                        inc += 2
+                        inc += write_inc
                         break
             if do_read and esc.inputs_enabled:
                 for log_start, log_end, phys in esc.fmmu_read:

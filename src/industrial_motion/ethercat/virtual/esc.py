@@ -21,6 +21,8 @@ ETG.1000.6 (AL state machine, AL status codes):
   system time (local time + offset 0x0920), SYNC0 activation 0x0981, start 0x0990, cycle 0x09A0.
 * Process data (SM) watchdog: 0x0400 divider, 0x0420 time, 0x0440 status; expiry in OP drops the
   slave to SAFE-OP with AL status code 0x001B.
+* Process data SMs: SM3 (inputs) and SM2 (outputs) are open from SAFE-OP on; outputs written in
+  SAFE-OP count in the working counter and make SAFE-OP -> OP possible, the drive acts on them in OP.
 
 The application behind the ESC (CoE mailbox server and drive, :mod:`.drive`) plugs in through
 :class:`EscApplication`.
@@ -139,7 +141,8 @@ SM_PDI_DEACTIVATE = 0x01
 SM_PDI_REPEAT_ACK = 0x02
 
 # --- DL status bits (0x0110) -------------------------------------------------------------------
-DLSTAT_PDI_OPERATIONAL = 0x0001
+DLSTAT_PDI_OPERATIONAL = 0x0001  # EEPROM loaded, PDI operational
+DLSTAT_PDI_WATCHDOG_RELOADED = 0x0002  # 0 would signal an expired PDI watchdog
 DLSTAT_LINK_PORT0 = 0x0010
 DLSTAT_LINK_PORT1 = 0x0020
 DLSTAT_LOOP_PORT0 = 0x0100
@@ -225,11 +228,12 @@ class EscSlave:
         self.mbx_out_full = False
         self.mbx_in_full = False
         self.mbx_in_queue = []  # responses waiting for SM1 to become empty
-        self.mbx_in_last = b""  # last response put into SM1 (repeat request)
+        self.mbx_in_last = b""  # last response the master read from SM1 (repeat request)
+        self.mbx_in_from_queue = False  # SM1 holds a reply that waited while SM1 was full
         self.mbx_pending = []  # mailbox requests to process after the frame went out
         self.outputs_area = None  # (start, end) of the output SM buffer
         self.inputs_area = None  # (start, end) of the input SM buffer
-        self.outputs_enabled = False  # SM2 usable from ECAT (slave in OP)
+        self.outputs_enabled = False  # SM2 usable from ECAT (slave in SAFE-OP or OP)
         self.inputs_enabled = False  # SM3 usable from ECAT (slave in SAFE-OP or OP)
         self.outputs_written = False  # SM2 written by the last frame (consumed by the bus)
         self.outputs_valid = False  # outputs received since entering SAFE-OP
@@ -278,7 +282,7 @@ class EscSlave:
 
     def set_link(self, downstream_connected):
         """Set DL status 0x0110 for a line: port 0 towards the master, port 1 towards the next."""
-        value = DLSTAT_PDI_OPERATIONAL | DLSTAT_LINK_PORT0 | DLSTAT_COM_PORT0 | DLSTAT_LOOP_PORT2 \
+        value = DLSTAT_PDI_OPERATIONAL | DLSTAT_PDI_WATCHDOG_RELOADED | DLSTAT_LINK_PORT0 | DLSTAT_COM_PORT0 | DLSTAT_LOOP_PORT2 \
             | DLSTAT_LOOP_PORT3
         if downstream_connected:
             value |= DLSTAT_LINK_PORT1 | DLSTAT_COM_PORT1
@@ -314,10 +318,11 @@ class EscSlave:
             if not self.mbx_in_full:
                 return False
             if end >= mbx[1]:  # last byte read: mailbox handed over to the master
+                # the caller copies this reply after we return; the next one waits for the PDI
+                # side (service), as firmware refills SM1 only after the ESC signalled the read
                 self.mbx_in_full = False
+                self.mbx_in_last = bytes(self.mem[mbx[0]:mbx[1]])
                 self._set_sm_status(1, False)
-                if self.mbx_in_queue:
-                    self._post_mailbox(self.mbx_in_queue.pop(0))
         area = self.inputs_area
         if area is not None and ado < area[1] and end > area[0] and not self.inputs_enabled:
             return False
@@ -417,8 +422,7 @@ class EscSlave:
                 req = activate & SM_ACTIVATE_REPEAT
                 ack = self.mem[base + 7] & SM_PDI_REPEAT_ACK
                 if req != ack:
-                    if self.mbx_in_last:
-                        self._post_mailbox(self.mbx_in_last, repeat=True)
+                    self._repeat_mailbox()
                     self.mem[base + 7] = (self.mem[base + 7] & ~SM_PDI_REPEAT_ACK) | req
         self._map_areas()
         self.wd_enabled = self.sm_watchdog_enabled()
@@ -477,22 +481,39 @@ class EscSlave:
         return requests
 
     def post_mailbox(self, response):
-        """Put a response into the read mailbox (SM1), or queue it while SM1 is full."""
+        """Put a response into the read mailbox (SM1), or queue it (in order) while SM1 is full."""
         if self.mbx_in is None:
             return
-        if self.mbx_in_full:
+        if self.mbx_in_full or self.mbx_in_queue:
             self.mbx_in_queue.append(bytes(response))
         else:
             self._post_mailbox(bytes(response))
 
-    def _post_mailbox(self, response, repeat=False):
+    def _post_mailbox(self, response, from_queue=False):
         start, end = self.mbx_in
         size = end - start
-        buf = bytes(response[:size]).ljust(size, b"\x00")
-        self.mem[start:end] = buf
+        self.mem[start:end] = bytes(response[:size]).ljust(size, b"\x00")
         self.mbx_in_full = True
-        self.mbx_in_last = buf
+        self.mbx_in_from_queue = from_queue
         self._set_sm_status(1, True)
+
+    def _repeat_mailbox(self):
+        """Mailbox repeat request (ETG.1000.6 5.6.2.3, 0x080E bit 1 toggled): the master lost the
+        reply it read last; put that one back into SM1. A reply that followed it from the queue
+        goes back to the queue head; a reply the master never read stays (its read was lost)."""
+        if not self.mbx_in_last:
+            return
+        if self.mbx_in_full:
+            if not self.mbx_in_from_queue:
+                return
+            start, end = self.mbx_in
+            self.mbx_in_queue.insert(0, bytes(self.mem[start:end]))
+        self._post_mailbox(self.mbx_in_last)
+
+    def refill_mailbox(self):
+        """PDI side, between frames: the next queued reply into SM1 once the master read the last."""
+        if self.mbx_in_queue and not self.mbx_in_full and self.mbx_in is not None:
+            self._post_mailbox(self.mbx_in_queue.pop(0), from_queue=True)
 
     # ------------------------------------------------------------------ AL state machine
     def _write_al_status(self):
@@ -534,11 +555,8 @@ class EscSlave:
         if requested == EC_STATE_OPERATIONAL:
             # OP once valid outputs arrived and the device is synchronised (ETG.1000.6 SAFEOP_2_OP)
             self.op_request_ns = now_ns
-            self.outputs_enabled = True  # SM2 opened so the master can deliver them
             self._write_al_status()
             return
-        if requested == EC_STATE_OPERATIONAL:
-            self.last_output_ns = now_ns  # the process data watchdog starts on entering OP
         self._enter(requested, current)
         self._write_al_status()
 
@@ -558,9 +576,11 @@ class EscSlave:
     def _enter(self, state, previous):
         self.al_state = state
         self.inputs_enabled = state >= EC_STATE_SAFE_OP
-        self.outputs_enabled = state == EC_STATE_OPERATIONAL
+        # SM2 opens with SM3 on PRE-OP -> SAFE-OP, as slave stacks enable it (ETG.1000.6 6.4.1): the
+        # master's outputs are accepted and counted in SAFE-OP, but reach the drive only in OP
+        self.outputs_enabled = state >= EC_STATE_SAFE_OP
         if state < EC_STATE_OPERATIONAL:
-            self.outputs_valid = False  # SM2 closes outside OP: the next OP needs fresh outputs
+            self.outputs_valid = False  # the next SAFE-OP -> OP needs fresh outputs
         if state == EC_STATE_INIT:
             for n in (0, 1):
                 self._sm_reset(n)
@@ -569,22 +589,24 @@ class EscSlave:
         self.app.state_changed(self, previous, state)
 
     def service(self, now_ns):
-        """Time-driven ESC work between frames: pending SAFE-OP -> OP, process data watchdog."""
-        if self.outputs_written:
+        """Time-driven ESC work between frames: pending SAFE-OP -> OP, outputs handed to the drive
+        in OP, process data watchdog."""
+        written = self.outputs_written
+        if written:
             self.outputs_written = False
             self.outputs_valid = True
             _U16.pack_into(self.mem, ECT_REG_WD_STATUS, 0x0001)
-            self.app.outputs_received(self, now_ns)
         if self.op_request_ns is not None:
             if self.outputs_valid and self.app.synchronized(self, now_ns):
                 self.last_output_ns = max(self.last_output_ns, self.op_request_ns)  # watchdog starts with OP
                 self._enter(EC_STATE_OPERATIONAL, self.al_state)
                 self._write_al_status()
             elif now_ns - self.op_request_ns > OUTPUT_WAIT_TIMEOUT_NS:
-                self.outputs_enabled = False
                 self.set_error(self.al_state, AlStatusCode.NO_VALID_OUTPUTS if not self.outputs_valid
                                else AlStatusCode.NO_SYNC_ERROR)
                 self.op_request_ns = None
+        if written and self.al_state == EC_STATE_OPERATIONAL:
+            self.app.outputs_received(self, now_ns)
         if self.al_state == EC_STATE_OPERATIONAL and self.wd_enabled and self.wd_timeout_ns > 0 \
                 and now_ns - self.last_output_ns > self.wd_timeout_ns:
             _U16.pack_into(self.mem, ECT_REG_WD_STATUS, 0x0000)

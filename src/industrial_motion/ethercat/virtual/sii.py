@@ -7,7 +7,7 @@ Layout read by SOEM (``ecx_config_init``, ``ecx_siifind``, ``ecx_siiSM``, ``ecx_
 * 0x0008 vendor id, 0x000A product code, 0x000C revision, 0x000E serial number (UDINT each)
 * 0x0018 standard receive mailbox offset/size, 0x001A send mailbox offset/size,
   0x001C mailbox protocols (0x0004 = CoE)
-* 0x003E EEPROM size ((KiBit + 1) / 8 - 1 style: size in KiByte - 1), 0x003F version (1)
+* 0x003E EEPROM size in KiBit - 1 (ETG.2010 Table 2: 15 = 16 KiBit = 2048 bytes), 0x003F version (1)
 * 0x0040 categories: type (WORD), length in words (WORD), data; the list ends with 0xFFFF.
   Strings (10), General (30), FMMU (40), SyncManager (41), TxPDO (50), RxPDO (51).
 """
@@ -128,7 +128,7 @@ def build_sii_image(desc):
     struct.pack_into("<HHHH", img, SII_RX_MAILBOX * 2, desc.rx_mailbox[0], desc.rx_mailbox[1],
                      desc.tx_mailbox[0], desc.tx_mailbox[1])
     struct.pack_into("<H", img, SII_MAILBOX_PROTOCOL * 2, MAILBOX_PROTOCOL_COE)
-    struct.pack_into("<HH", img, SII_SIZE * 2, EEPROM_SIZE_BYTES // 1024 - 1, 1)
+    struct.pack_into("<HH", img, SII_SIZE * 2, EEPROM_SIZE_BYTES * 8 // 1024 - 1, 1)
 
     strings = [desc.name, desc.group, desc.order or desc.name] + list(desc.extra_strings)
     payload = bytes([len(strings)])
