@@ -68,6 +68,9 @@ class Rig:
 
     def to_op(self):
         self.to_safe_op()
+        self.request_op()
+
+    def request_op(self):
         self.master.state = pysoem.OP_STATE
         self.master.write_state()
         deadline = time.monotonic() + OP_TIMEOUT  # generous: a loaded host stalls the cycles
@@ -147,33 +150,64 @@ def test_safe_op_process_data_wkc_counts_outputs_and_inputs(rig):
     assert all(s.cia402_state == "SWITCH_ON_DISABLED" for s in rig.bus.snapshot())
 
 
-def test_config_dc_and_sync0_activation(rig):
+def _dc_to_op(rig):
+    """config_init/map/dc, SYNC0 1 ms on every slave, then OP (the first pulse comes 100 ms later)."""
     assert rig.master.config_init() == N_SLAVES
     rig.master.config_map()
     assert rig.master.config_dc()
+    rig.cycle()
+    before = rig.master.dc_time
     for slave in rig.master.slaves:
         slave.dc_sync(1, 1_000_000)
+    assert rig.master.state_check(pysoem.SAFEOP_STATE, 500_000) == pysoem.SAFEOP_STATE
+    rig.request_op()
+    return before
+
+
+def _wait_for(predicate, timeout=20.0, what="condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.01)
+    raise AssertionError(f"{what} not reached within {timeout} s")
+
+
+def test_config_dc_and_sync0_activation(rig):
+    before = _dc_to_op(rig)
     assert all(s.sync0_active for s in rig.bus.snapshot())
-    cycles0 = [s.control_cycles for s in rig.bus.snapshot()]
+    start = struct.unpack("<Q", rig.bus.register(1, 0x0990, 8))[0]
+    assert struct.unpack("<I", rig.bus.register(1, 0x09A0, 4))[0] == 1_000_000
+    assert start > before  # SOEM puts the first pulse SyncDelay after the slave's time at dc_sync
     rig.cycle()
     t0 = rig.master.dc_time
-    time.sleep(0.04)
     rig.cycle()
-    elapsed = (rig.master.dc_time - t0) * 1e-9
-    assert 0.04 <= elapsed < 1.0  # reference clock system time, read back by the FRMW of the cycle
-    cycles1 = [s.control_cycles for s in rig.bus.snapshot()]
-    assert cycles1 == cycles0  # first SYNC0 pulse only 100 ms after dc_sync (SOEM SyncDelay, 0x0990)
-    time.sleep(0.12)
-    t_a0 = time.monotonic()
-    cycles2 = [s.control_cycles for s in rig.bus.snapshot()]
-    t_a1 = time.monotonic()
-    time.sleep(0.1)
-    t_b0 = time.monotonic()
-    cycles3 = [s.control_cycles for s in rig.bus.snapshot()]
-    t_b1 = time.monotonic()
-    # one control cycle per SYNC0 pulse (1 ms): bounded by the times the snapshots could have been taken
-    low, high = int((t_b0 - t_a1) / 1e-3) - 2, int((t_b1 - t_a0) / 1e-3) + 2
-    assert all(low <= b - a <= high for a, b in zip(cycles2, cycles3)), (low, high, cycles2, cycles3)
+    assert rig.master.dc_time > t0 >= start  # reference clock, read back by the FRMW of each cycle; OP after
+    # the first pulse
+
+
+def test_op_runs_one_control_cycle_per_process_data_cycle_and_a_stall_pauses_the_drives(rig):
+    """The simulated time base: each process-data frame is one control cycle, whatever the wall clock
+    did between frames, so a master stall (below the 100 ms SM watchdog) faults nothing."""
+    _dc_to_op(rig)
+    start = rig.enable()
+    step = 2.0 * counts_per_rad(rig.descriptions[0]) * PERIOD  # 2 rad/s ramp
+    c0 = [s.control_cycles for s in rig.bus.snapshot()]
+    k = 0
+    for stall in (0.0, 0.005, 0.02, 0.06):
+        for _ in range(20):
+            k += 1
+            rig.set_outputs(0x000F, [p + round(k * step) for p in start])
+            rig.cycle()
+        time.sleep(stall)  # the host stalls the master; the world waits
+    _wait_for(lambda: [s.control_cycles for s in rig.bus.snapshot()] == [c + k for c in c0],
+              what=f"{k} control cycles for {k} frames")
+    for i in range(N_SLAVES):
+        sw, pos, _vel, fe, err, _m = rig.inputs(i)
+        assert sw & 0x006F == 0x0027 and err == 0  # operation enabled, no fault
+        assert abs(fe) < rig.descriptions[i].servo.following_error_window * counts_per_rad(rig.descriptions[i])
+    assert all(s.al_state_name == "OP" for s in rig.bus.snapshot())
 
 
 def test_sdo_read_write_expedited_and_segmented(rig):
@@ -466,17 +500,16 @@ def test_op_waits_for_the_first_sync0_pulse_in_dc_mode(rig):
     rig.master.config_dc()
     for s in rig.master.slaves:
         s.dc_sync(1, 1_000_000)  # SOEM: first pulse 100 ms from now
-    t0 = time.monotonic()
+    start = struct.unpack("<Q", rig.bus.register(1, 0x0990, 8))[0]
     assert rig.master.state_check(pysoem.SAFEOP_STATE, 500_000) == pysoem.SAFEOP_STATE
     rig.master.state = pysoem.OP_STATE
     rig.master.write_state()
-    reached = None
-    for _ in range(400):
+    deadline = time.monotonic() + OP_TIMEOUT
+    while rig.master.state_check(pysoem.OP_STATE, 1000) != pysoem.OP_STATE:
+        assert time.monotonic() < deadline, "no OP"
         rig.cycle()
-        if rig.master.state_check(pysoem.OP_STATE, 1000) == pysoem.OP_STATE:
-            reached = time.monotonic() - t0
-            break
-    assert reached is not None and reached >= 0.09
+    rig.cycle()
+    assert rig.master.dc_time >= start  # OP only once the first SYNC0 pulse fired
     assert struct.unpack("<H", rig.master.slaves[0].sdo_read(SM_OUTPUT_PARAMETER, 1))[0] == 2
 
 

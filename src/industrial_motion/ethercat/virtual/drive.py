@@ -25,11 +25,18 @@ longer than 0x6066 (0x8611), a target increment larger than the velocity limit a
 interpolation period (0x8612), loss of process data while enabled — SM watchdog or leaving OP —
 handled per 0x6007 (fault 0x8130), and faults injected by :mod:`.bus`.
 
-Synchronisation: with SYNC0 activated by the master (0x0981 = 3) the drive runs one control
-cycle per SYNC0 pulse (start 0x0990, cycle 0x09A0; 0x1C32:01 reads 2) and SAFE-OP -> OP waits
-for the first pulse (AL status code 0x002D after the timeout); otherwise it is SM2-synchronous,
-one cycle per output frame of length 0x60C2. Writing 0x1C32:01 = 2 makes SYNC0 mandatory for
-PRE-OP -> SAFE-OP (AL status code 0x0030).
+Synchronisation: with SYNC0 activated by the master (0x0981 = 3) 0x1C32:01 reads 2, the cycle
+is 0x09A0 and SAFE-OP -> OP waits for the first pulse (start 0x0990; AL status code 0x002D after
+the timeout); otherwise it is SM2-synchronous with the cycle 0x60C2. Writing 0x1C32:01 = 2 makes
+SYNC0 mandatory for PRE-OP -> SAFE-OP (AL status code 0x0030).
+
+Time base: in OP the simulated world advances by one control cycle per process-data cycle the
+drive receives (each output frame stands for the SYNC0 pulse, or the SM2 event, that a real drive
+would run its cycle on). A host stall therefore pauses the simulation instead of faulting it: no
+following error, target step or catch-up burst comes from the host being late. The ESC's DC
+clock (0x0910) and its SM watchdog keep wall-clock time, as on real hardware: a master silent for
+longer than the watchdog (100 ms by default) still drops the drive to SAFE-OP with 0x8130. Outside
+OP no process data paces the drive and its own timer runs the cycles (SYNC0 pulses with DC).
 """
 import math
 import struct
@@ -111,7 +118,7 @@ ERROR_REGISTER_GENERIC = 0x01
 ERROR_REGISTER_COMMUNICATION = 0x10
 
 TARGET_STEP_TOLERANCE = 1.5  # allowed target increment per period, in units of v_max * period
-MAX_CATCH_UP_STEPS = 50  # control cycles run at most per service call (after a stall)
+MAX_CATCH_UP_STEPS = 50  # control cycles run at most per service call outside OP (after a stall)
 
 
 class Cia402State:
@@ -541,11 +548,11 @@ class VirtualDrive(EscApplication):
         return self.sdo.handle(request)
 
     def outputs_received(self, esc, now_ns):
+        """One process-data cycle in OP: the outputs, then one control cycle (module docstring)."""
         self._decode_outputs()
-        if not esc.sync0_active:  # SM-synchronous: one control cycle per output frame
-            self.step(self.period)
-            self.last_step_ns = now_ns
-            self.pack_inputs()
+        self.step(esc.sync0_cycle_ns * 1e-9 if esc.sync0_active else self.period)
+        self.last_step_ns = now_ns
+        self.pack_inputs()
 
     def synchronized(self, esc, now_ns):
         """With SYNC0 active the drive runs its loop on SYNC0: OP only once the first pulse fired."""
@@ -555,9 +562,12 @@ class VirtualDrive(EscApplication):
         """SM watchdog: the ESC left OP; the reaction runs in state_changed()."""
 
     def service(self, esc, now_ns):
-        """Run the control cycles due at ``now_ns`` (DC SYNC0 events, or free run without frames)."""
+        """Outside OP: run the control cycles due at ``now_ns`` (SYNC0 events, or the drive's timer)."""
         if self.last_step_ns is None:
             self.last_step_ns = now_ns
+            return
+        if esc.al_state == EC_STATE_OPERATIONAL:
+            self._sync0_generation = -1  # OP runs on process data; SYNC0 counting restarts after
             return
         if esc.sync0_active:
             # SYNC0 fires at system times start (0x0990) + k * cycle (0x09A0); one control cycle each
@@ -574,9 +584,9 @@ class VirtualDrive(EscApplication):
                 self._sync0_events = events
                 self.last_step_ns = now_ns
                 self.pack_inputs()
-        elif esc.al_state != EC_STATE_OPERATIONAL:
-            # SM-synchronous drives step on every output frame in OP; outside OP no outputs
-            # arrive and the drive's own timer keeps its control loop (and fault reactions) running
+        else:
+            # no outputs arrive outside OP: the drive's own timer keeps its control loop (and fault
+            # reactions) running
             period_ns = self._period_ns
             due = (now_ns - self.last_step_ns) // period_ns
             if due > 2:
