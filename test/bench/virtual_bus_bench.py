@@ -5,8 +5,9 @@ Creates its own veth pair (``vdrvb<pid>m`` / ``...s``), starts the emulator in a
 brings a pysoem master to OP with DC (SYNC0 1 ms), enables every drive in CSP and runs
 ``--duration`` seconds of cycles (send_processdata / receive_processdata) commanding a sine on
 every axis. Prints: frames sent, frames lost (no answer or WKC below the expected value),
-round-trip time of send+receive p50 / p99 / max, the emulator's own receive->send time, and the
-emulator process CPU use. Needs root.
+round-trip time of send+receive p50 / p99 / p99.9 / max, the emulator's own receive->send time
+(p50 / p99 / p99.9 / max from its ring of the last 65,536 frames), and the emulator process CPU use.
+Run it once quietly and once under ``stress-ng --cpu 2`` to see what host load does. Needs root.
 
 Usage: virtual_bus_bench.py [--duration 60] [--slaves 6] [--period 0.001] [--rt PRIO]
 """
@@ -25,7 +26,8 @@ sys.path.insert(0, os.path.join(REPO, "src"))
 import pysoem  # noqa: E402
 
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess, load_drive_descriptions  # noqa: E402
+from industrial_motion.ethercat.virtual.bus import VirtualBusProcess  # noqa: E402
+from industrial_motion.ethercat.virtual.config import load_drive_descriptions  # noqa: E402
 
 RX = struct.Struct("<HiB")
 TX = struct.Struct("<HiiiHb")
@@ -100,6 +102,7 @@ def run(duration, n_slaves, period, rt_priority=None):
         wall = time.perf_counter() - t0
         bus_cpu = bus.process_cpu_time() - bus_cpu0
         stats = bus.stats()
+        latency = bus.latency()
         faults = [f"{s.position}:{s.cia402_state}:0x{s.error_code:04X}:{s.al_state_name}:0x{s.al_status_code:04X}"
                   for s in bus.snapshot() if s.cia402_state != "OPERATION_ENABLED"]
     finally:
@@ -123,6 +126,8 @@ def run(duration, n_slaves, period, rt_priority=None):
     print(f"| round trip max | {rtt.max():.0f} us |")
     print(f"| emulator receive->send mean / max (whole run) | {stats.processing_time_mean * 1e6:.0f} us / "
           f"{stats.processing_time_max * 1e6:.0f} us |")
+    print("| emulator receive->send p50 / p99 / p99.9 / max (last 65,536 frames) | "
+          + " / ".join(f"{v * 1e6:.0f}" for v in latency) + " us |")
     print(f"| emulator CPU (process) | {100 * bus_cpu / wall:.1f} % of one core |")
     print(f"| drives not in OPERATION_ENABLED at the end | {len(faults)} {faults if faults else ''} |")
     return lost

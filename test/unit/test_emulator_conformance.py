@@ -16,7 +16,8 @@ import pytest
 from ethercat_frames import (APRD, APRW, APWR, ARMW, BRD, BRW, BWR, COMMAND_NAMES, FPRD, FPRW, FPWR, FRMW, LRD,
                              LRW, LWR, RawMaster)
 from veth_pair import veth_pair
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess, load_drive_descriptions
+from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
+from industrial_motion.ethercat.virtual.config import load_drive_descriptions
 from industrial_motion.ethercat.virtual.drive import SM0_MAILBOX_OUT_START, SM1_MAILBOX_IN_START, MAILBOX_SIZE, \
     SM2_OUTPUTS_START, SM3_INPUTS_START
 

@@ -2,7 +2,9 @@
 
 Modules: :mod:`.esc` (registers, FMMU, SM, AL state machine, EEPROM, DC, watchdog), :mod:`.sii`
 (EEPROM image), :mod:`.coe` (SDO mailbox server), :mod:`.drive` (CiA 402 drive and servo model),
-:mod:`.bus` (raw socket, slave chain, fault injection), :mod:`.veth` (veth pair helper).
+:mod:`.datagrams` (ETG.1000.4 command processing through the line), :mod:`.bus` (raw socket, reply
+loop, fault injection, the bus in its own process), :mod:`.config` (``config/virtual_drives.yaml``),
+:mod:`.veth` (veth pair helper).
 
 Typical use (as root)::
 

@@ -2,18 +2,15 @@
 
 :class:`VirtualBus` opens an ``AF_PACKET`` socket on one end of a veth pair (see :mod:`.veth`),
 receives every EtherCAT frame the master sends on the other end, passes it through the slaves
-in line order — each slave processes every datagram of the frame, like the ESCs of a real line
-(ETG.1000.4: auto-increment addresses are incremented by every slave, working counters add up
-per command type) — and sends the processed frame back with the source MAC's locally
-administered bit (byte 0, bit 1) set, as a real ESC does on the way through its processing unit.
-Frames it sent itself (``PACKET_OUTGOING``) are ignored.
+in line order (:mod:`.datagrams`: commands, addressing and working counters of ETG.1000.4) and
+sends the processed frame back with the source MAC's locally administered bit (byte 0, bit 1)
+set, as a real ESC does on the way through its processing unit. Frames it sent itself
+(``PACKET_OUTGOING``) are ignored.
 
-Commands: APRD/APWR/APRW (ADP == 0 after the increments of the slaves before), FPRD/FPWR/FPRW
-(ADP == station address 0x0010), BRD/BWR/BRW (every slave; BRD ORs the slaves' data), LRD/LWR/LRW
-(through the FMMUs; per slave LRD +1, LWR +1, LRW +1 read and +2 write), ARMW/FRMW (the addressed slave reads,
-every other slave writes, +1 each). Work that a slave's firmware does between frames (CoE mailbox,
-drive control cycles, SM watchdog) runs after the response was sent, so it never adds to the round
-trip.
+Reply path: receive, process in place, send; nothing allocated or logged per frame. Work that a
+slave's firmware does between frames (CoE mailbox, drive control cycles, SM watchdog, commands
+of the controlling process) runs after the response was sent, so it never adds to the round
+trip. The receive->send time of the last 65,536 frames is kept for :meth:`VirtualBus.latency`.
 
 Fault injection (thread-safe, executed inside the bus loop): lose (half of the losses before the
 first slave, half on the way back after the slaves processed the frame) or corrupt a fraction of frames
@@ -22,7 +19,10 @@ its RX error counter 0x0300 and the master never gets it back), delay responses,
 (slaves k.. stop answering, slave k-1 closes its port 1), raise a drive fault with an error code,
 freeze an encoder.
 """
+import array
+import ctypes
 import errno
+import gc
 import multiprocessing
 import os
 import random
@@ -33,40 +33,23 @@ import time
 from dataclasses import dataclass
 from queue import Empty, SimpleQueue
 
-from .drive import DriveDescription, ServoParameters, VirtualDrive
-from .esc import ECT_REG_DCSYSTIME, AL_STATE_NAMES, EscSlave
+from .config import load_drive_descriptions
+from .datagrams import ECAT_HEADER_SIZE, ETH_HEADER_SIZE, FrameProcessor
+from .drive import VirtualDrive
+from .esc import AL_STATE_NAMES, EscSlave
 from .sii import build_sii_image
 
 ETH_P_ECAT = 0x88A4
-ETH_HEADER_SIZE = 14
-ECAT_HEADER_SIZE = 2
-ECAT_TYPE_COMMANDS = 0x1
-DATAGRAM_HEADER_SIZE = 10
-WKC_SIZE = 2
 PACKET_OUTGOING = 4  # linux/if_packet.h
 SOL_PACKET = 263  # linux/socket.h
 PACKET_QDISC_BYPASS = 20  # linux/if_packet.h socket option: send straight to the driver
-SOURCE_MAC_PROCESSED_BIT = 0x02  # byte 0 of the source MAC, set by the ESC processing unit
+PACKET_IGNORE_OUTGOING = 23  # linux/if_packet.h (Linux 4.20): our own replies are not looped back
+MCL_CURRENT, MCL_FUTURE = 1, 2  # sys/mman.h
 RECV_TIMEOUT = 0.002  # s, idle wake-up of the bus loop without frames (watchdogs, free-run cycles)
-MAX_FRAME = 1518  # bytes
-
-# EtherCAT command types (ETG.1000.4 Table 21; SOEM ec_cmdtype)
-EC_CMD_NOP, EC_CMD_APRD, EC_CMD_APWR, EC_CMD_APRW = 0, 1, 2, 3
-EC_CMD_FPRD, EC_CMD_FPWR, EC_CMD_FPRW = 4, 5, 6
-EC_CMD_BRD, EC_CMD_BWR, EC_CMD_BRW = 7, 8, 9
-EC_CMD_LRD, EC_CMD_LWR, EC_CMD_LRW = 10, 11, 12
-EC_CMD_ARMW, EC_CMD_FRMW = 13, 14
+LATENCY_RING = 1 << 16  # receive->send times kept (frames)
 
 RX_ERROR_INVALID_FRAME_PORT0 = 0x0300  # ESC RX error counter: invalid frame (CRC) on port 0
 RX_ERROR_FORWARDED_PORT0 = 0x0308  # forwarded RX error counter port 0
-
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_DG_HEADER = struct.Struct("<BBHHHH")
-
-DEFAULT_VENDOR_ID = 0x56445256  # "VDRV": not an ETG-assigned vendor id
-DEFAULT_PRODUCT_CODE = 0x00000402
-DEFAULT_REVISION = 0x00010000
 
 
 class FaultKind:
@@ -160,6 +143,8 @@ class VirtualBus:
         self._frames = self._answered = self._dropped = self._corrupted = 0
         self._proc_max = 0
         self._proc_sum = 0
+        self._latency = array.array("q", bytes(8 * LATENCY_RING))  # receive->send, ns, ring
+        self._outgoing_filtered = False
         self._t0 = 0.0
         self._cpu0 = 0.0
         self._error = None
@@ -210,8 +195,17 @@ class VirtualBus:
             sock.setsockopt(SOL_PACKET, PACKET_QDISC_BYPASS, 1)
         except OSError:
             pass  # older kernels: frames go through the qdisc
+        try:
+            sock.setsockopt(SOL_PACKET, PACKET_IGNORE_OUTGOING, 1)
+            self._outgoing_filtered = True
+        except OSError:
+            self._outgoing_filtered = False  # older kernels: filtered by the packet type below
         sock.bind((self.ifname, ETH_P_ECAT))
-        sock.settimeout(RECV_TIMEOUT)
+        # a blocking socket with a kernel receive timeout: one system call per frame (a Python
+        # socket timeout adds a poll() before every receive)
+        sec = int(RECV_TIMEOUT)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                        struct.pack("ll", sec, int((RECV_TIMEOUT - sec) * 1e6)))
         return sock
 
     def stop(self):
@@ -319,6 +313,18 @@ class VirtualBus:
         """:class:`BusStats` since start."""
         return self.call(self._stats)
 
+    def latency(self):
+        """(p50, p99, p99.9, max) receive->send time in s over the last frames (up to 65,536)."""
+        return self.call(self._latency_percentiles)
+
+    def _latency_percentiles(self):
+        n = min(self._answered, LATENCY_RING)
+        if not n:
+            return (0.0, 0.0, 0.0, 0.0)
+        ordered = sorted(self._latency[:n])
+        pick = [ordered[min(n - 1, int(q * n))] for q in (0.5, 0.99, 0.999)]
+        return tuple(v * 1e-9 for v in pick + [ordered[-1]])
+
     def _stats(self):
         n = max(self._answered, 1)
         return BusStats(self._frames, self._answered, self._dropped, self._corrupted,
@@ -340,17 +346,29 @@ class VirtualBus:
         sock = self._sock
         buf = bytearray(2048)
         view = memoryview(buf)
-        recv = sock.recvfrom_into
+        frames = FrameProcessor()
+        process = frames.process
+        filtered = self._outgoing_filtered
+        recv = sock.recv_into
+        recvfrom = sock.recvfrom_into
         send = sock.send
         monotonic_ns = time.monotonic_ns
+        latency = self._latency
+        ring_mask = LATENCY_RING - 1
+        min_frame = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
         commands = self._commands
         self._t0 = time.monotonic()
         self._cpu0 = time.thread_time()
         while not self._stop.is_set():
             try:
-                n, addr = recv(buf)
-            except socket.timeout:
-                n = 0
+                if filtered:
+                    n = recv(buf)
+                else:
+                    n, addr = recvfrom(buf)
+                    if addr[2] == PACKET_OUTGOING:
+                        continue
+            except BlockingIOError:
+                n = 0  # receive timeout: no frame for RECV_TIMEOUT
             except OSError as exc:
                 if self._stop.is_set():
                     break
@@ -360,27 +378,27 @@ class VirtualBus:
                 n = 0  # link flap (the master end went down/up): a real slave just waits
                 time.sleep(RECV_TIMEOUT)
             now = monotonic_ns()
-            if n:
-                if addr[2] == PACKET_OUTGOING or n < ETH_HEADER_SIZE + ECAT_HEADER_SIZE:
-                    continue
+            if n >= min_frame:
                 self._frames += 1
                 if self.drop_fraction and self.rng.random() < self.drop_fraction:
                     self._dropped += 1
                     if self.rng.random() < 0.5:  # lost on the way back: the slaves did process it
-                        self._process(buf, n, now)
+                        process(self.chain, buf, view, n, now)
                 elif self.corrupt_fraction and self.rng.random() < self.corrupt_fraction:
                     self._corrupt(now)
-                elif self._process(buf, n, now):
+                elif process(self.chain, buf, view, n, now):
                     if self.delay:
                         time.sleep(self.delay)
                     send(view[:n])
                     dt = monotonic_ns() - now
+                    latency[self._answered & ring_mask] = dt
                     self._answered += 1
                     self._proc_sum += dt
                     if dt > self._proc_max:
                         self._proc_max = dt
+            # firmware work after the reply went out
             self._service(monotonic_ns())
-            while True:
+            while not commands.empty():
                 try:
                     cmd = commands.get_nowait()
                 except Empty:
@@ -413,191 +431,22 @@ class VirtualBus:
             if esc.mem[reg] < 0xFF:
                 esc.mem[reg] += 1
 
-    def _process(self, buf, n, now):
-        """Process the EtherCAT frame in ``buf[:n]`` in place; return True if it goes back."""
-        chain = self.chain
-        if not chain:
-            return False  # slave 1 unplugged: the master's link is down, nothing comes back
-        if buf[12] != 0x88 or buf[13] != 0xA4:
-            return False
-        ecat = _U16.unpack_from(buf, ETH_HEADER_SIZE)[0]
-        if ecat >> 12 != ECAT_TYPE_COMMANDS:
-            buf[6] |= SOURCE_MAC_PROCESSED_BIT
-            return True
-        end = min(ETH_HEADER_SIZE + ECAT_HEADER_SIZE + (ecat & 0x07FF), n)
-        pos = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
-        datagrams = []
-        while pos + DATAGRAM_HEADER_SIZE + WKC_SIZE <= end:
-            cmd, _idx, adp, ado, dlen_raw, _irq = _DG_HEADER.unpack_from(buf, pos)
-            dlen = dlen_raw & 0x07FF
-            data = pos + DATAGRAM_HEADER_SIZE
-            wkc_off = data + dlen
-            if wkc_off + WKC_SIZE > end:
-                break
-            datagrams.append([cmd, adp, ado, dlen, data, wkc_off, _U16.unpack_from(buf, wkc_off)[0], pos])
-            pos = wkc_off + WKC_SIZE
-            if not dlen_raw & 0x8000:
-                break
-        # Datagram-major order gives the same result as the wire's slave-major order: a slave's
-        # memory is private and each datagram meets the slaves in line order either way.
-        view = memoryview(buf)
-        for dg in datagrams:
-            cmd = dg[0]
-            if cmd == EC_CMD_LRW or cmd == EC_CMD_LRD or cmd == EC_CMD_LWR:
-                dg[6] += self._logical(chain, cmd != EC_CMD_LWR, cmd != EC_CMD_LRD, dg[1] | (dg[2] << 16),
-                                       dg[3], buf, dg[4], now)
-            elif cmd == EC_CMD_FRMW or cmd == EC_CMD_ARMW:
-                adp, ado, dlen, data = dg[1], dg[2], dg[3], dg[4]
-                armw = cmd == EC_CMD_ARMW
-                # the addressed slave reads into the datagram, every other slave writes what passes it
-                for esc in chain:
-                    if (adp == 0) if armw else (adp == esc.station):
-                        dg[6] += self._physical(esc, 0, dg, buf, view, now)
-                    elif ado == ECT_REG_DCSYSTIME and dlen >= 4:
-                        esc.dc_written = (_U32.unpack_from(buf, data)[0], now)
-                        dg[6] += 1
-                    elif esc.write(ado, view[data:data + dlen], now):
-                        dg[6] += 1
-                    if armw:
-                        adp = (adp + 1) & 0xFFFF
-                dg[1] = adp
-            elif cmd == EC_CMD_FPRD or cmd == EC_CMD_FPWR or cmd == EC_CMD_FPRW:
-                adp = dg[1]
-                for esc in chain:
-                    if adp == esc.station:
-                        dg[6] += self._physical(esc, cmd - EC_CMD_FPRD, dg, buf, view, now)
-            elif cmd == EC_CMD_APRD or cmd == EC_CMD_APWR or cmd == EC_CMD_APRW:
-                adp = dg[1]
-                for esc in chain:
-                    if adp == 0:
-                        dg[6] += self._physical(esc, cmd - EC_CMD_APRD, dg, buf, view, now)
-                    adp = (adp + 1) & 0xFFFF
-                dg[1] = adp
-            elif cmd == EC_CMD_BRD or cmd == EC_CMD_BWR or cmd == EC_CMD_BRW:
-                for esc in chain:
-                    dg[6] += self._broadcast(esc, cmd - EC_CMD_BRD, dg, buf, view, now)
-                dg[1] = (dg[1] + len(chain)) & 0xFFFF
-        for cmd, adp, _ado, _dlen, _data, wkc_off, wkc, hdr in datagrams:
-            _U16.pack_into(buf, hdr + 2, adp)
-            _U16.pack_into(buf, wkc_off, wkc & 0xFFFF)
-        buf[6] |= SOURCE_MAC_PROCESSED_BIT
-        return True
-
-    @staticmethod
-    def _logical(chain, do_read, do_write, laddr, length, buf, data_off, now):
-        """LRD/LWR/LRW through the FMMUs of every slave; returns the WKC increment.
-
-        Byte-granular FMMUs (start bit 0, end bit 7), which SOEM programs for byte-oriented
-        slaves. ETG.1000.4 5.4.3: per slave +1 if an input FMMU mapped; if an output FMMU mapped,
-        +1 for LWR and +2 for LRW (its write part).
-        """
-        lend = laddr + length
-        inc = 0
-        write_inc = 2 if do_read else 1
-        for esc in chain:
-            mem = esc.mem
-            if do_write and esc.outputs_enabled:
-                for log_start, log_end, phys in esc.fmmu_write:
-                    lo = log_start if log_start > laddr else laddr
-                    hi = log_end if log_end < lend else lend
-                    if lo < hi:
-                        p = phys + lo - log_start
-                        f = data_off + lo - laddr
-                        mem[p:p + hi - lo] = buf[f:f + hi - lo]
-                        esc.outputs_written = True
-                        esc.last_output_ns = now
-                        inc += write_inc
-                        break
-            if do_read and esc.inputs_enabled:
-                for log_start, log_end, phys in esc.fmmu_read:
-                    lo = log_start if log_start > laddr else laddr
-                    hi = log_end if log_end < lend else lend
-                    if lo < hi:
-                        p = phys + lo - log_start
-                        f = data_off + lo - laddr
-                        buf[f:f + hi - lo] = mem[p:p + hi - lo]
-                        inc += 1
-                        break
-        return inc
-
-    @staticmethod
-    def _physical(esc, kind, dg, buf, view, now):
-        """Addressed physical access; kind 0 read, 1 write, 2 read-write. Returns the WKC increment."""
-        ado, dlen, data = dg[2], dg[3], dg[4]
-        if kind == 0:
-            if esc.read(ado, dlen, now):
-                buf[data:data + dlen] = esc.mem[ado:ado + dlen]
-                return 1
-            return 0
-        if kind == 1:
-            return 1 if esc.write(ado, view[data:data + dlen], now) else 0
-        incoming = bytes(view[data:data + dlen])
-        inc = 0
-        if esc.read(ado, dlen, now):
-            buf[data:data + dlen] = esc.mem[ado:ado + dlen]
-            inc += 1
-        if esc.write(ado, incoming, now):
-            inc += 2
-        return inc
-
-    @staticmethod
-    def _broadcast(esc, kind, dg, buf, view, now):
-        ado, dlen, data = dg[2], dg[3], dg[4]
-        if kind == 1:
-            return 1 if esc.write(ado, view[data:data + dlen], now) else 0
-        incoming = bytes(view[data:data + dlen])
-        inc = 0
-        if esc.read(ado, dlen, now):
-            value = int.from_bytes(incoming, "little") | int.from_bytes(esc.mem[ado:ado + dlen], "little")
-            buf[data:data + dlen] = value.to_bytes(dlen, "little")
-            inc += 1
-        if kind == 2 and esc.write(ado, incoming, now):
-            inc += 2
-        return inc
-
-
-# ---------------------------------------------------------------------- configuration
-def load_drive_descriptions(path):
-    """Read ``config/virtual_drives.yaml`` into a list of DriveDescription.
-
-    Keys under ``virtual_drives``: ``slave_count``, ``vendor_id``, ``product_code``, ``revision``,
-    ``serial_base``, ``name_format`` (``{n}`` = position 1..N), ``servo`` (ServoParameters fields,
-    SI units) and optional ``slaves`` (list of per-position overrides: ``name``, ``serial``,
-    ``initial_position`` rad, ``servo`` fields).
-    """
-    import yaml
-
-    with open(path) as f:
-        doc = yaml.safe_load(f)
-    cfg = doc.get("virtual_drives", doc)
-    count = int(cfg.get("slave_count", 6))
-    if not 1 <= count <= 64:
-        raise ValueError(f"{path}: slave_count = {count}, expected 1..64")
-    servo_defaults = dict(cfg.get("servo", {}))
-    fields = set(ServoParameters.__dataclass_fields__)
-    unknown = set(servo_defaults) - fields
-    if unknown:
-        raise ValueError(f"{path}: unknown servo parameters {sorted(unknown)}, expected {sorted(fields)}")
-    overrides = list(cfg.get("slaves", []) or [])
-    drives = []
-    for i in range(count):
-        o = dict(overrides[i]) if i < len(overrides) else {}
-        servo = dict(servo_defaults)
-        servo.update(o.get("servo", {}))
-        drives.append(DriveDescription(
-            name=str(o.get("name", cfg.get("name_format", "VD402 CSP servo").format(n=i + 1))),
-            vendor_id=int(cfg.get("vendor_id", DEFAULT_VENDOR_ID)),
-            product_code=int(cfg.get("product_code", DEFAULT_PRODUCT_CODE)),
-            revision=int(cfg.get("revision", DEFAULT_REVISION)),
-            serial=int(o.get("serial", int(cfg.get("serial_base", 1000)) + i + 1)),
-            servo=ServoParameters(**servo),
-            initial_position=float(o.get("initial_position", 0.0))))
-    return drives
-
 
 # ---------------------------------------------------------------------- bus in its own process
+def _lock_memory():
+    """mlockall(MCL_CURRENT | MCL_FUTURE) so no page fault stalls the reply path; False if refused."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    return libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
+
+
 def _bus_process_main(drives, ifname, seed, realtime_priority, netns, conn):
     bus = VirtualBus(drives, ifname, seed=seed, realtime_priority=realtime_priority)
+    if realtime_priority:
+        _lock_memory()
+    # the process exists for the bus: the reply path makes no reference cycles, so the cyclic
+    # collector (whose full passes stop the bus thread for milliseconds) is off
+    gc.freeze()
+    gc.disable()
     try:
         bus.start(netns=netns)
         conn.send(("ok", os.getpid()))
@@ -681,6 +530,9 @@ class VirtualBusProcess:
     def stats(self):
         return self._call("stats")
 
+    def latency(self):
+        return self._call("latency")
+
     def process_cpu_time(self):
         """CPU time (s) of the whole bus process since start."""
         return self._call("process_cpu_time")
@@ -708,5 +560,4 @@ class VirtualBusProcess:
         self.stop()
 
 
-__all__ = ["VirtualBus", "VirtualBusProcess", "FaultKind", "BusStats", "SlaveSnapshot", "load_drive_descriptions",
-           "ETH_P_ECAT"]
+__all__ = ["VirtualBus", "VirtualBusProcess", "FaultKind", "BusStats", "SlaveSnapshot", "ETH_P_ECAT"]
