@@ -15,6 +15,17 @@ PERIOD = 0.001
 AMAX = np.array([10.0, 5.0, 20.0])
 
 
+def wait_for(predicate, timeout, step=0.002):
+    """Poll ``predicate`` until it is true or ``timeout`` s passed; returns its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step)
+    return predicate()
+
+
 def ramp_rows(first_value, velocity, m):
     """(m, 3) positions moving at constant ``velocity`` (3,) rad/s from ``first_value`` (3,)."""
     return first_value + np.outer(np.arange(m) * PERIOD, velocity)
@@ -310,9 +321,9 @@ def test_simulated_hardware_reports_one_period_per_executed_cycle():
     assert len(hw.cycle_periods_since(0).periods) == 0
     hw.start()
     try:
-        time.sleep(0.1)
+        assert wait_for(lambda: hw.status().cycle >= 100, 10.0)
         first = hw.cycle_periods_since(0)
-        time.sleep(0.1)
+        assert wait_for(lambda: hw.status().cycle >= first.next_cycle + 100, 10.0)
     finally:
         hw.stop()
     second = hw.cycle_periods_since(first.next_cycle)
@@ -383,3 +394,75 @@ def test_joint_handles_read_the_state_and_command_of_their_joint():
     assert handle.position == pytest.approx(hw.read().position[1]) and 0.2 < handle.position <= 0.25 + 1e-3
     with pytest.raises(InvalidInput, match="'z'"):
         hw.joint_handle("z")
+
+
+# ---------------------------------------------------------------- stalls of the simulated cycle
+class SetpointRecorder:
+    """state_sink of the sim: every cycle's number and the setpoint played at it."""
+
+    def __init__(self, hardware):
+        self.hardware = hardware
+        self.cycles, self.positions = [], []
+
+    def write(self, state):
+        sp = self.hardware.setpoint_buffer.last_setpoint
+        self.cycles.append(state.cycle)
+        self.positions.append(sp.position.copy())
+
+
+def _sim_move_with_stall(stall):
+    vmax = np.full(3, 2.0)
+    hw = SimulatedHardware(NAMES, PERIOD, AMAX, ServoModel.for_limits(vmax, AMAX), np.zeros(3))
+    recorder = SetpointRecorder(hw)
+    hw.state_sink = recorder
+    m = 600
+    s = np.linspace(0.0, 1.0, m)
+    rows = np.outer(10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5, [0.3, -0.2, 0.5])   # <= 1.6 rad/s, 8 rad/s^2
+    hw.start()
+    first = hw.status().cycle + 20
+    hw.setpoint_buffer.write_chunk(first, rows, None, 1)
+    assert wait_for(lambda: hw.status().cycle > first + 250, 10.0)
+    hw.inject_stall(stall)
+    return hw, recorder, first, rows, vmax
+
+
+@pytest.mark.parametrize("stall", [0.005, 0.020])
+def test_sim_survives_a_stall_below_the_timeout_playing_every_row_in_order(stall):
+    hw, recorder, first, rows, vmax = _sim_move_with_stall(stall)
+    try:
+        assert wait_for(lambda: hw.status().cycle > first + len(rows) + 50, 10.0)
+        status = hw.status()
+    finally:
+        hw.stop()
+    assert not status.fault, status.fault_message
+    assert status.gaps_over_2ms >= 1 and status.longest_gap >= stall
+    cycles = np.array(recorder.cycles)
+    assert np.all(np.diff(cycles) == 1)   # one setpoint per cycle, none skipped
+    played = np.array(recorder.positions)
+    steps = np.abs(np.diff(played, axis=0))
+    assert np.all(steps <= vmax * PERIOD * (1 + 1e-9)), steps.max(axis=0)
+    k = cycles.tolist().index(first)
+    np.testing.assert_array_equal(played[k:k + len(rows)], rows)
+
+
+def test_sim_stall_beyond_the_timeout_is_a_fault_a_synchronized_stop_and_a_reset():
+    hw, recorder, first, rows, vmax = _sim_move_with_stall(0.060)
+    try:
+        assert wait_for(lambda: hw.status().fault, 10.0)
+        faulted_at = hw.status().cycle
+        assert wait_for(lambda: hw.status().cycle > faulted_at + 400, 10.0)
+        status = hw.status()
+        with pytest.raises(InvalidInput, match="holds until it is reset"):
+            hw.setpoint_buffer.write_chunk(status.cycle + 10, rows[:5], None, 2)
+        assert hw.reset().success and not hw.status().fault
+        hw.setpoint_buffer.write_chunk(hw.status().cycle + 10, np.tile(recorder.positions[-1], (5, 1)), None, 3)
+    finally:
+        hw.stop()
+    assert "stall_timeout 50.0 ms" in status.fault_message and not status.moving
+    played = np.array(recorder.positions)
+    velocity = np.diff(played, axis=0) / PERIOD
+    acceleration = np.abs(np.diff(velocity, axis=0)) / PERIOD
+    assert np.all(np.abs(velocity) <= vmax * (1 + 1e-9))
+    # the stop decelerates within the limits (the motion's own rows accelerate less than AMAX too)
+    assert np.all(acceleration <= AMAX * (1 + 1e-6) + 1e-9), acceleration.max(axis=0)
+    assert np.all(np.abs(played[-1] - rows[-1]) > 1e-3)  # stopped short of the end, at rest

@@ -47,7 +47,7 @@ from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, Setpoint, SetpointBuffer, GapCounter,
+                                                  JointStateData, ResetResult, Setpoint, SetpointBuffer, GapCounter,
                                                   periods_from_ring)
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 
@@ -104,14 +104,9 @@ class SlaveMismatch(BringUpError):
 class ProcessImageMismatch(BringUpError):
     """config_map gave a slave a process image of another size than its configured PDO mapping.
 
-    SOEM sizes the image from the PDO mapping it reads back by SDO (0x1C12/0x1C13, 0x1600/0x1A00); a
-    mailbox reply lost on the way leaves an entry out. :meth:`EthercatMaster.start` configures the bus
-    once more before it refuses; a mapping that really differs fails twice.
+    SOEM sizes the image from the PDO mapping it reads back by SDO (0x1C12/0x1C13, 0x1600/0x1A00): a
+    slave whose mapping objects say otherwise than its configuration is refused.
     """
-
-
-#: Bring-ups tried before a ProcessImageMismatch is final (the first may have lost a mailbox reply).
-PROCESS_IMAGE_ATTEMPTS = 2
 
 _LOG = logging.getLogger(__name__)
 
@@ -197,12 +192,6 @@ class CycleTimingSummary:
     jitter_max: float        # max |period - nominal| over the same window as the periods
     deadline_misses: int
     lost_frames: int
-
-
-@dataclass(frozen=True)
-class ResetResult:
-    success: bool
-    message: str
 
 
 class _Mode(enum.Enum):
@@ -525,18 +514,11 @@ class EthercatMaster(HardwareInterface):
             return
         if pysoem is None:
             raise BringUpError("pysoem is not installed (requirements.txt pins pysoem==1.1.13)")
-        for attempt in range(1, PROCESS_IMAGE_ATTEMPTS + 1):
-            try:
-                self._bring_up()
-                return
-            except ProcessImageMismatch as exc:
-                self._shutdown_bus()
-                if attempt == PROCESS_IMAGE_ATTEMPTS:
-                    raise
-                _LOG.warning("bring-up attempt %d: %s; configuring the bus once more", attempt, exc)
-            except BaseException:
-                self._shutdown_bus()
-                raise
+        try:
+            self._bring_up()
+        except BaseException:
+            self._shutdown_bus()
+            raise
 
     def _bring_up(self):
         cfg = self.config
@@ -1035,6 +1017,9 @@ class EthercatMaster(HardwareInterface):
                                self._position, self._velocity, np.zeros(self._n))
         with self._lock:
             self._state = state
+        sink = self.state_sink
+        if sink is not None:
+            sink.write(state)
 
     # ---------------------------------------------------------------- faults
     def _drive_fault(self, k, cause, detail) -> BusFault:

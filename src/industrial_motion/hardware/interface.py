@@ -335,6 +335,7 @@ class SetpointBuffer:
         self._last: Optional[Setpoint] = None
         # Active underrun stop profile: start cycle, start position/velocity, duration (s).
         self._stop = None
+        self._halted = False
         self._underrun = False
         self.underrun_count = 0
         #: Chunks whose first row arrived for a cycle already played.
@@ -365,7 +366,7 @@ class SetpointBuffer:
         Raises
         ------
         InvalidInput
-            Wrong shape, NaN/inf values or a negative cycle.
+            Wrong shape, NaN/inf values or a negative cycle; or the buffer is halted.
         """
         n = len(self.joint_names)
         pos = np.array(positions, dtype=float, ndmin=2)
@@ -386,6 +387,9 @@ class SetpointBuffer:
             raise InvalidInput(f"SetpointChunk first_cycle {first_cycle} must be >= 0")
         ids = np.full(pos.shape[0], int(trajectory_id), dtype=np.uint64)
         with self._lock:
+            if self._halted:
+                raise InvalidInput(f"SetpointChunk trajectory_id {int(trajectory_id)} refused: the hardware stopped "
+                                   "on a fault and holds until it is reset")
             self._note_delivery(first_cycle, int(trajectory_id))
             first_cycle = self._place(first_cycle, pos[0])
             # Drop rows already played, then the rows at or after first_cycle.
@@ -554,18 +558,40 @@ class SetpointBuffer:
             self._last = sp
             return sp
 
+    def _begin_stop(self, last, cycle):
+        """Synchronized stop from ``last`` (lock held): every joint at rest after the same whole
+        number of cycles, constant deceleration ``|a_i| <= max_acceleration_i``. The rows queued
+        start from a state the robot will not be in: they are discarded."""
+        v0 = last.velocity
+        stop_time = float(np.max(np.abs(v0) / self.max_acceleration))
+        steps = max(1, math.ceil(stop_time / self.period - 1e-9))
+        self._stop = (last.cycle, last.position.copy(), v0.copy(), steps * self.period)
+        self._first, self._pos = cycle, self._pos[:0]
+        self._vel, self._ids = self._vel[:0], self._ids[:0]
+
+    def halt(self):
+        """Stop now (a fault of the hardware): the synchronized stop from the last played setpoint,
+        then hold; chunks are refused until :meth:`resume`."""
+        with self._lock:
+            self._halted = True
+            last = self._last
+            if last is not None and last.moving and self._stop is None:
+                self._begin_stop(last, last.cycle + 1)
+            elif last is not None:
+                self._first, self._pos = last.cycle + 1, self._pos[:0]
+                self._vel, self._ids = self._vel[:0], self._ids[:0]
+
+    def resume(self):
+        """Accept chunks again after :meth:`halt` (the hardware was reset)."""
+        with self._lock:
+            self._halted = False
+
     def _dry_setpoint(self, cycle, last):
         """Underrun stop or hold when no row exists for ``cycle`` (lock held)."""
         if self._stop is None and last.moving:
-            v0 = last.velocity
-            stop_time = float(np.max(np.abs(v0) / self.max_acceleration))
-            steps = max(1, math.ceil(stop_time / self.period - 1e-9))
-            self._stop = (last.cycle, last.position.copy(), v0.copy(), steps * self.period)
+            self._begin_stop(last, cycle)
             self._underrun = True
             self.underrun_count += 1
-            # Rows behind the gap start from a state the robot will not be in: discard them.
-            self._first, self._pos = cycle, self._pos[:0]
-            self._vel, self._ids = self._vel[:0], self._ids[:0]
         if self._stop is not None:
             c0, p0, v0, duration = self._stop
             tau = min((cycle - c0) * self.period, duration)
@@ -664,6 +690,24 @@ class JointHandle:
         return None if sp is None else float(sp.position[self.index])
 
 
+@dataclass(frozen=True)
+class ResetResult:
+    """Outcome of a hardware reset after a fault (std_srvs/Trigger at the ROS edge)."""
+
+    success: bool
+    message: str
+
+
+@dataclass(frozen=True)
+class ChunkReceipt:
+    """What writing one chunk did (for the bridge's log)."""
+
+    late: bool              # its first row was for a cycle already played
+    delayed: bool           # ... and the start from rest was delayed (cycle_offset grew)
+    cycle_offset: int       # cycles, after the write
+    played_cycle: int       # last cycle played when it arrived (-1 before the first)
+
+
 class HardwareInterface(abc.ABC):
     """RobotHW-like contract shared by the simulated drives and the EtherCAT master.
 
@@ -672,6 +716,10 @@ class HardwareInterface(abc.ABC):
     glue (``industrial_motion.ros.hardware_node``) writes chunks into :attr:`setpoint_buffer` and
     publishes :meth:`read` and :meth:`status`.
     """
+
+    #: Where the cycle publishes each valid cycle's JointStateData besides :meth:`read` (the
+    #: shared-memory block of ``hardware.process``); None when the hardware runs in-process.
+    state_sink = None
 
     @property
     @abc.abstractmethod
@@ -722,6 +770,21 @@ class HardwareInterface(abc.ABC):
             ``first_cycle > cycle`` when the ring buffer no longer holds the older periods; empty
             (``first_cycle`` = ``cycle``) when no new period exists yet.
         """
+
+    def write_chunk(self, chunk: SetpointChunkData) -> ChunkReceipt:
+        """Write a chunk into :attr:`setpoint_buffer` (the bridge's subscriber thread).
+
+        Raises
+        ------
+        InvalidInput
+            Period, joints or arrays of the chunk do not fit the buffer (nothing is written).
+        """
+        buffer = self.setpoint_buffer
+        late_before, offset_before = buffer.late_chunks, buffer.cycle_offset
+        buffer.write(chunk)
+        last = buffer.last_setpoint
+        return ChunkReceipt(buffer.late_chunks != late_before, buffer.cycle_offset != offset_before,
+                            int(buffer.cycle_offset), -1 if last is None else int(last.cycle))
 
     def joint_handle(self, name) -> JointHandle:
         """Handle of joint ``name``.

@@ -1,6 +1,7 @@
 """ROS glue shared by sim_hardware and ethercat_master (docs/architecture.md, "the bridge").
 
-Subscribes ``hardware/setpoints`` (msg/SetpointChunk) into the hardware's SetpointBuffer and
+Subscribes ``hardware/setpoints`` (msg/SetpointChunk) into the hardware's SetpointBuffer (through
+``write_chunk``: in-process, or across the boundary of ``hardware.process``) and
 publishes ``joint_states`` (sensor_msgs/JointState, measured), ``hardware/status``
 (msg/HardwareStatus) and ``hardware/cycle_periods`` (msg/CyclePeriods: every measured cycle
 period, contiguous across messages) from their own threads; the cycle loop belongs to the hardware.
@@ -11,7 +12,6 @@ import rospy
 from sensor_msgs.msg import JointState
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.hardware.interface import HardwareInterface
 from industrial_motion.msg import CyclePeriods, HardwareStatus, SetpointChunk
 from industrial_motion.ros.conversions import chunk_from_msg, joint_state_to_msg, status_to_msg
 
@@ -28,13 +28,14 @@ class HardwareNode:
 
     Parameters
     ----------
-    hardware : HardwareInterface
+    hardware : HardwareInterface or hardware.process.HardwareProcess
+        Anything with joint_names, period, read, status, cycle_periods_since, write_chunk, start, stop.
     joint_state_rate : float, Hz
     status_rate : float, Hz
     cycle_periods_rate : float, Hz
     """
 
-    def __init__(self, hardware: HardwareInterface, joint_state_rate=DEFAULT_JOINT_STATE_RATE,
+    def __init__(self, hardware, joint_state_rate=DEFAULT_JOINT_STATE_RATE,
                  status_rate=DEFAULT_STATUS_RATE, cycle_periods_rate=DEFAULT_CYCLE_PERIODS_RATE):
         self.hardware = hardware
         self.joint_state_rate = float(joint_state_rate)
@@ -53,23 +54,19 @@ class HardwareNode:
         self._threads = []
 
     def _on_chunk(self, msg):
-        buffer = self.hardware.setpoint_buffer
-        late_before, offset_before = buffer.late_chunks, buffer.cycle_offset
         try:
-            buffer.write(chunk_from_msg(msg))
+            receipt = self.hardware.write_chunk(chunk_from_msg(msg))
         except InvalidInput as exc:
             # A malformed chunk is dropped; the buffer keeps playing (or stops on underrun).
             self.rejected_chunks += 1
             rospy.logerr("hardware/setpoints: chunk trajectory_id %d rejected: %s", msg.trajectory_id, exc)
             return
-        if buffer.late_chunks != late_before:
-            last = buffer.last_setpoint
-            if buffer.cycle_offset != offset_before:
-                rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d; start from rest delayed "
-                              "(cycle offset now %d)", msg.first_cycle, last.cycle, buffer.cycle_offset)
-            else:
-                rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d: rows for played cycles "
-                              "skipped", msg.first_cycle + buffer.cycle_offset, last.cycle)
+        if receipt.delayed:
+            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d; start from rest delayed "
+                          "(cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
+        elif receipt.late:
+            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d: rows for played cycles "
+                          "skipped", msg.first_cycle + receipt.cycle_offset, receipt.played_cycle)
 
     def _loop(self, rate_hz, publish):
         rate = rospy.Rate(rate_hz)
