@@ -11,7 +11,8 @@ import rospy
 from sensor_msgs.msg import JointState
 
 from industrial_motion.msg import CyclePeriods, HardwareStatus, SetpointChunk
-from industrial_motion.hardware.interface import CycleStatistics, SetpointBuffer
+from industrial_motion.hardware.buffer import SetpointBuffer
+from industrial_motion.hardware.interface import CycleStatistics
 from industrial_motion.ros.bag_reader import (BagContentError, chunk_offsets, cycle_clock, read_cycle_periods,
                                               read_demo_bag, read_joint_states, read_setpoints, read_status,
                                               reconstruct_setpoints)

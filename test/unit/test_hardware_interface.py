@@ -6,7 +6,8 @@ from industrial_motion.errors import InvalidInput
 import time
 
 from industrial_motion.ethercat.master import _CycleTiming
-from industrial_motion.hardware.interface import (CycleStatistics, SetpointBuffer, SetpointChunkData,
+from industrial_motion.hardware.buffer import SetpointBuffer
+from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
                                                   periods_from_ring)
 from industrial_motion.hardware.sim import ServoModel, SimulatedDrives, SimulatedHardware
 

@@ -46,8 +46,9 @@ from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
+from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, ResetResult, Setpoint, SetpointBuffer, GapCounter,
+                                                  JointStateData, ResetResult, Setpoint, GapCounter,
                                                   periods_from_ring)
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 

@@ -15,7 +15,7 @@ Boundary:
   parent reads it without a system call or a lock, at any rate.
 * Setpoints in, status, cycle periods, reset and the other calls: a ``multiprocessing.connection``
   on a Unix socket in a directory only this user may enter, served by one thread of the child. A chunk is written into the child's
-  :class:`~industrial_motion.hardware.interface.SetpointBuffer` there, ahead of the cycle, so the
+  :class:`~industrial_motion.hardware.buffer.SetpointBuffer` there, ahead of the cycle, so the
   transport never touches the cycle's timing. Exceptions raised in the child (``InvalidInput``,
   ``BringUpError``) are re-raised in the parent.
 

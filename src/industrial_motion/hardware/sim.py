@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.errors import InvalidInput
+from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CycleStatistics, GapCounter, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, ResetResult, Setpoint, SetpointBuffer)
+                                                  JointStateData, ResetResult, Setpoint)
 
 #: Hz, default position-loop bandwidth of the simulated drives.
 DEFAULT_BANDWIDTH = 40.0
