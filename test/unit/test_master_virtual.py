@@ -326,6 +326,7 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     wait_for(lambda: f"slave {named} '" in master.status().fault_message, 0.5)
     message = master.status().fault_message
     assert f"slave {named} '{cfg.slaves[named - 1].name}'" in message, message
+    assert master.faults and master.faults[0].cause is fault.cause  # every fault kept, the latched one first
     if kind == FaultKind.DRIVE_FAULT:
         assert "0x603F = 0x2310" in message, message
     status = master.status()
@@ -355,6 +356,16 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     assert not master.status().fault, master.status().fault_message
     final, _, _ = rig.drives()
     np.testing.assert_allclose(final, positions2[-1], atol=FINAL_TOLERANCE)
+
+
+def test_stop_disables_every_drive_before_the_bus_closes(rig):
+    master = rig.start()
+    master.stop()
+    rig.master = None
+    # ground truth from the emulator: de-energised by DISABLE_OPERATION / DISABLE_VOLTAGE, no fault
+    snap = rig.bus.snapshot()
+    assert [s.cia402_state for s in snap] == ["SWITCH_ON_DISABLED"] * N, [s.cia402_state for s in snap]
+    assert all(s.error_code == 0 for s in snap)
 
 
 def test_control_word_and_mode_reach_the_drive_as_csp(rig):

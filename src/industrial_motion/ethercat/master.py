@@ -25,6 +25,7 @@ velocity limit), convert and stage the outputs for the next deadline. It never r
 :class:`BusFault` records put on a queue; the supervisor thread diagnoses them (AL state and AL
 status code per slave, 0x603F) and runs the recovery (SOEM ``ecatcheck``) when :meth:`reset` asks.
 """
+import collections
 import ctypes
 import ctypes.util
 import enum
@@ -85,6 +86,10 @@ DC_SYNC_I_DIVISOR = 20
 DC_SYNC_MAX_CORRECTION = 0.05
 #: Cycles the master keeps target = actual after every drive reports OPERATION_ENABLED.
 SETTLE_CYCLES_AFTER_ENABLE = 2
+#: Faults kept by :attr:`EthercatMaster.faults` (every one the cycle raised, not only the latched one).
+FAULT_HISTORY = 100
+#: CiA 402 states without power on the motor: what :meth:`EthercatMaster.stop` waits for.
+DE_ENERGISED_STATES = (DriveState.SWITCH_ON_DISABLED, DriveState.NOT_READY_TO_SWITCH_ON, DriveState.FAULT)
 #: AL states (ETG.1000.6 AL control/status register 0x0130).
 AL_INIT, AL_PREOP, AL_BOOT, AL_SAFEOP, AL_OP, AL_ERROR_FLAG = 0x01, 0x02, 0x03, 0x04, 0x08, 0x10
 AL_STATE_NAMES = {0: "NONE", 1: "INIT", 2: "PRE-OP", 3: "BOOT", 4: "SAFE-OP", 8: "OP"}
@@ -357,6 +362,8 @@ class EthercatMaster(HardwareInterface):
         self._cycle_thread = None
         self._supervisor_thread = None
         self._supervisor_wake = threading.Event()
+        self._disabled = threading.Event()      # set by the cycle: every drive de-energised (stop)
+        self._faults = collections.deque(maxlen=FAULT_HISTORY)  # every fault the cycle raised, oldest first
         self._reset_request = None             # (event, [result]) handed to the supervisor
         self._realtime = "not started"
         self._receive_polling = False
@@ -466,6 +473,12 @@ class EthercatMaster(HardwareInterface):
     def fault(self) -> Optional[BusFault]:
         with self._lock:
             return self._fault
+
+    @property
+    def faults(self) -> Tuple[BusFault, ...]:
+        """Every fault the cycle raised since start (the last :data:`FAULT_HISTORY`), oldest first;
+        :attr:`fault` is the latched one that stopped the motion."""
+        return tuple(self._faults)
 
     @property
     def operational(self) -> bool:
@@ -682,9 +695,13 @@ class EthercatMaster(HardwareInterface):
     # ================================================================ shutdown
     def stop(self) -> None:
         """Disable every drive (DISABLE_OPERATION, then DISABLE_VOLTAGE), stop the threads, INIT, close."""
-        if self._running and self._cycle_thread is not None:
+        if self._running and self._cycle_thread is not None and self._cycle_thread.is_alive():
+            self._disabled.clear()
             self._mode = _Mode.DISABLING
-            time.sleep(max(0.05, 50 * self.config.cycle_period))
+            # the cycle sets the event once every statusword reads de-energised (CiA 402 0x6041)
+            if not self._disabled.wait(self.config.enable_timeout):
+                _LOG.warning("stop: drives still %s after %.1f s; closing the bus anyway",
+                             [st.value for st in self._states], self.config.enable_timeout)
         self._running = False
         self._supervisor_wake.set()
         for t in (self._cycle_thread, self._supervisor_thread):
@@ -840,6 +857,8 @@ class EthercatMaster(HardwareInterface):
         else:  # DISABLING
             self._controlword = [cia402.disable_controlword(s) for s in states]
             self._target_counts = self._counts.copy()
+            if all(s in DE_ENERGISED_STATES for s in states):
+                self._disabled.set()
         self._stage_outputs()
         self._publish_state()
         return True
@@ -1062,14 +1081,14 @@ class EthercatMaster(HardwareInterface):
             self._supervisor_wake.clear()
             if not self._running:
                 return
-            diagnosed = None
+            new_faults = 0
             while True:
                 try:
-                    fault = self._errors.get_nowait()
+                    self._faults.append(self._errors.get_nowait())
                 except queue.Empty:
                     break
-                diagnosed = fault
-            if diagnosed is not None:
+                new_faults += 1
+            if new_faults:
                 self._diagnose()
             request = self._reset_request
             if request is not None:
