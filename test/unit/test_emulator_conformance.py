@@ -9,12 +9,12 @@ Needs root; skipped otherwise.
 """
 import os
 import struct
-import time
 
 import pytest
 
 from ethercat_frames import (APRD, APRW, APWR, ARMW, BRD, BRW, BWR, COMMAND_NAMES, FPRD, FPRW, FPWR, FRMW, LRD,
                              LRW, LWR, RawMaster)
+from event_wait import wait_for
 from veth_pair import veth_pair
 from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions
@@ -77,16 +77,6 @@ def configure_process_data(m, i, station):
 
 def outputs(controlword=0, mode=8):
     return b"".join(struct.pack("<HiB", controlword, 0, mode) for _ in range(N))
-
-
-def wait_for(predicate, timeout=5.0, what="condition"):
-    """Poll ``predicate`` (each poll is a frame exchange) until it is true or ``timeout`` s passed."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-    raise AssertionError(f"{what} not reached within {timeout} s")
 
 
 def bring_to(m, state):

@@ -21,6 +21,7 @@ from industrial_motion.ethercat.virtual.drive import (  # noqa: E402
     IDENTITY, MODE_CSP, SCRATCH_BUFFER, SERVO_MODEL_DESCRIPTION, SM_OUTPUT_PARAMETER, STATUSWORD, TXPDO_ASSIGN,
     TXPDO_MAPPING)
 from industrial_motion.ethercat.virtual.esc import AlStatusCode  # noqa: E402
+from event_wait import wait_for  # noqa: E402
 from veth_pair import veth_pair  # noqa: E402
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="needs root for veth and raw sockets")
@@ -165,16 +166,6 @@ def _dc_to_op(rig):
     return before
 
 
-def _wait_for(predicate, timeout=20.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.01)
-    raise AssertionError(f"{what} not reached within {timeout} s")
-
-
 def test_config_dc_and_sync0_activation(rig):
     before = _dc_to_op(rig)
     assert all(s.sync0_active for s in rig.bus.snapshot())
@@ -202,8 +193,8 @@ def test_op_runs_one_control_cycle_per_process_data_cycle_and_a_stall_pauses_the
             rig.set_outputs(0x000F, [p + round(k * step) for p in start])
             rig.cycle()
         time.sleep(stall)  # the host stalls the master; the world waits
-    _wait_for(lambda: [s.control_cycles for s in rig.bus.snapshot()] == [c + k for c in c0],
-              what=f"{k} control cycles for {k} frames")
+    wait_for(lambda: [s.control_cycles for s in rig.bus.snapshot()] == [c + k for c in c0],
+             what=f"{k} control cycles for {k} frames", poll=0.01)
     for i in range(N_SLAVES):
         sw, pos, _vel, fe, err, _m = rig.inputs(i)
         assert sw & 0x006F == 0x0027 and err == 0  # operation enabled, no fault
