@@ -4,7 +4,8 @@
 Creates its own veth pair, starts the six emulated drives on one end and drives them with KickCAT
 on the other: bring-up to OP, ``--cycles`` cycles of LRD and LWR, then the CiA 402 enable sequence
 on drive 1. The working counters are read off the wire by a raw socket of this script on the
-master end (KickCAT 2.5's error callback does not report a working counter above the expected one). Prints one line per step, PASS or FAIL with the reason, and
+master end (KickCAT 2.5's error callback does not report a working counter above the expected
+one). Prints one line per step, PASS or FAIL with the reason, and
 the emulator's own counters (its error, if any, and every drive's state). Needs root.
 
 Kept as a script rather than a test: KickCAT 2.5 itself mishandles SDO aborts and segmented

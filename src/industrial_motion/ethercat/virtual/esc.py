@@ -282,8 +282,8 @@ class EscSlave:
 
     def set_link(self, downstream_connected):
         """Set DL status 0x0110 for a line: port 0 towards the master, port 1 towards the next."""
-        value = DLSTAT_PDI_OPERATIONAL | DLSTAT_PDI_WATCHDOG_RELOADED | DLSTAT_LINK_PORT0 | DLSTAT_COM_PORT0 | DLSTAT_LOOP_PORT2 \
-            | DLSTAT_LOOP_PORT3
+        value = DLSTAT_PDI_OPERATIONAL | DLSTAT_PDI_WATCHDOG_RELOADED | DLSTAT_LINK_PORT0 | DLSTAT_COM_PORT0 \
+            | DLSTAT_LOOP_PORT2 | DLSTAT_LOOP_PORT3
         if downstream_connected:
             value |= DLSTAT_LINK_PORT1 | DLSTAT_COM_PORT1
         else:
