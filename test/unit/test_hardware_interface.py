@@ -9,7 +9,8 @@ from industrial_motion.ethercat.master import _CycleTiming
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
                                                   periods_from_ring)
-from industrial_motion.hardware.sim import ServoModel, SimulatedDrives, SimulatedHardware
+from industrial_motion.hardware.servo_model import ServoModel, SimulatedDrives
+from industrial_motion.hardware.sim import SimulatedHardware
 
 NAMES = ("a", "b", "c")
 PERIOD = 0.001

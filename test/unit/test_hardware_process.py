@@ -10,7 +10,7 @@ from industrial_motion.errors import InvalidInput
 from industrial_motion.hardware.interface import SetpointChunkData
 from industrial_motion.hardware.process import HardwareProcess, StateBlock
 from industrial_motion.hardware.interface import JointStateData
-from industrial_motion.hardware.sim import ServoModel
+from industrial_motion.hardware.servo_model import ServoModel
 
 NAMES = ("a", "b", "c")
 PERIOD = 0.001
