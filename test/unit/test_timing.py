@@ -347,13 +347,6 @@ def test_lin_cruises_at_exactly_the_commanded_speed(robot, lin, v):
     assert tp.duration >= 0.5 / v
 
 
-<<<<<<< ours
-def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot):
-    from fixtures import CIRC_CENTRE as centre, irb120_circ
-    from industrial_motion.model.kinematics import fk_batch
-    jp, _ = irb120_circ(robot)
-    v = 0.3
-=======
 # (at 1.0 m/s the joint limits bind on this 0.15 m radius arc, so the TCP cannot cruise at v there)
 @pytest.mark.parametrize("v", [0.1, 0.25, 0.5])
 def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot, v):
@@ -367,7 +360,6 @@ def test_circ_cruises_at_the_commanded_speed_along_the_arc(robot, v):
     centre = np.array([0.40, 0.0, 0.35])
     jp = joint_path(robot, arc_waypoints(start, centre=centre, axis=np.array([0, 0, -1.0]), angle=np.pi,
                                          max_step=0.005), q0)
->>>>>>> theirs
     tp = time_parameterize(jp.positions, robot, cartesian=CartesianConstraint.from_joint_path(
         jp, v, robot.cartesian_limits, robot))
     s = assert_within_limits(tp.trajectory, robot.max_velocity, robot.max_acceleration)

@@ -25,6 +25,7 @@ velocity limit), convert and stage the outputs for the next deadline. It never r
 :class:`BusFault` records put on a queue; the supervisor thread diagnoses them (AL state and AL
 status code per slave, 0x603F) and runs the recovery (SOEM ``ecatcheck``) when :meth:`reset` asks.
 """
+import collections
 import ctypes
 import ctypes.util
 import enum
@@ -46,8 +47,10 @@ from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
+from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, Setpoint, SetpointBuffer, periods_from_ring)
+                                                  JointStateData, ResetResult, Setpoint, GapCounter,
+                                                  periods_from_ring)
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 
 try:  # pysoem is a hard requirement of the master, but importing this module must not need it
@@ -83,6 +86,10 @@ DC_SYNC_I_DIVISOR = 20
 DC_SYNC_MAX_CORRECTION = 0.05
 #: Cycles the master keeps target = actual after every drive reports OPERATION_ENABLED.
 SETTLE_CYCLES_AFTER_ENABLE = 2
+#: Faults kept by :attr:`EthercatMaster.faults` (every one the cycle raised, not only the latched one).
+FAULT_HISTORY = 100
+#: CiA 402 states without power on the motor: what :meth:`EthercatMaster.stop` waits for.
+DE_ENERGISED_STATES = (DriveState.SWITCH_ON_DISABLED, DriveState.NOT_READY_TO_SWITCH_ON, DriveState.FAULT)
 #: AL states (ETG.1000.6 AL control/status register 0x0130).
 AL_INIT, AL_PREOP, AL_BOOT, AL_SAFEOP, AL_OP, AL_ERROR_FLAG = 0x01, 0x02, 0x03, 0x04, 0x08, 0x10
 AL_STATE_NAMES = {0: "NONE", 1: "INIT", 2: "PRE-OP", 3: "BOOT", 4: "SAFE-OP", 8: "OP"}
@@ -103,14 +110,9 @@ class SlaveMismatch(BringUpError):
 class ProcessImageMismatch(BringUpError):
     """config_map gave a slave a process image of another size than its configured PDO mapping.
 
-    SOEM sizes the image from the PDO mapping it reads back by SDO (0x1C12/0x1C13, 0x1600/0x1A00); a
-    mailbox reply lost on the way leaves an entry out. :meth:`EthercatMaster.start` configures the bus
-    once more before it refuses; a mapping that really differs fails twice.
+    SOEM sizes the image from the PDO mapping it reads back by SDO (0x1C12/0x1C13, 0x1600/0x1A00): a
+    slave whose mapping objects say otherwise than its configuration is refused.
     """
-
-
-#: Bring-ups tried before a ProcessImageMismatch is final (the first may have lost a mailbox reply).
-PROCESS_IMAGE_ATTEMPTS = 2
 
 _LOG = logging.getLogger(__name__)
 
@@ -124,6 +126,7 @@ class FaultCause(enum.Enum):
     ENCODER_FROZEN = "encoder frozen"
     JOINT_LIMIT = "setpoint beyond joint limit"
     STEP_LIMIT = "setpoint step beyond velocity limit"
+    PROCESS_DATA_TIMEOUT = "process data timeout"
     INTERNAL = "internal error of the cycle"
 
 
@@ -195,12 +198,6 @@ class CycleTimingSummary:
     jitter_max: float        # max |period - nominal| over the same window as the periods
     deadline_misses: int
     lost_frames: int
-
-
-@dataclass(frozen=True)
-class ResetResult:
-    success: bool
-    message: str
 
 
 class _Mode(enum.Enum):
@@ -353,6 +350,11 @@ class EthercatMaster(HardwareInterface):
         self._bus = None
         self._expected_wkc = 0
         self._timing = _CycleTiming(self._period_ns)
+        self._gaps = GapCounter()
+        self._last_valid = 0.0                  # s, monotonic time of the last valid process data
+        self._watched = False                   # bus health watched (ENABLING / RUNNING, no fault)
+        self._stall_request = 0.0               # s, injected stall the cycle thread sleeps once
+        self._stamp = self._epoch               # s, clock at the last valid cycle
         self._sleeper = _AbsoluteSleeper()
         self._errors: "queue.SimpleQueue[BusFault]" = queue.SimpleQueue()
         self._lock = threading.Lock()          # guards the published snapshots below
@@ -360,6 +362,8 @@ class EthercatMaster(HardwareInterface):
         self._cycle_thread = None
         self._supervisor_thread = None
         self._supervisor_wake = threading.Event()
+        self._disabled = threading.Event()      # set by the cycle: every drive de-energised (stop)
+        self._faults = collections.deque(maxlen=FAULT_HISTORY)  # every fault the cycle raised, oldest first
         self._reset_request = None             # (event, [result]) handed to the supervisor
         self._realtime = "not started"
         self._receive_polling = False
@@ -420,9 +424,12 @@ class EthercatMaster(HardwareInterface):
         """How the cycle thread is scheduled ('SCHED_FIFO <prio>' or why not) and receives."""
         return self._realtime + (", polling receive" if self._receive_polling else ", blocking receive")
 
-    def stamp_of(self, cycle) -> float:
-        """Nominal time of ``cycle`` on the clock given at construction, s."""
-        return self._epoch + cycle * self.config.cycle_period
+    def inject_stall(self, seconds) -> None:
+        """Let the cycle thread sleep ``seconds`` once before its next exchange: a host stall of
+        the cyclic path, on purpose (tests and benches of the bus-timeout rule)."""
+        if not (math.isfinite(seconds) and 0.0 < seconds <= 1.0):
+            raise InvalidInput(f"inject_stall seconds = {seconds} must be in (0, 1] s")
+        self._stall_request = float(seconds)
 
     def read(self) -> JointStateData:
         with self._lock:
@@ -440,7 +447,8 @@ class EthercatMaster(HardwareInterface):
         with self._lock:
             fault = self._fault
             al_states, al_codes = tuple(self._al_states), tuple(self._al_status_codes)
-        cycle = self._cycle
+            state = self._state
+        cycle = state.cycle  # with its stamp: the last cycle with valid process data
         sp = self._last_setpoint
         now = time.monotonic()
         t = self._status_timing
@@ -449,7 +457,7 @@ class EthercatMaster(HardwareInterface):
             t = self._status_timing = self.timing(STATUS_TIMING_WINDOW)
             self._status_timing_time = now
         return HardwareStatusData(
-            stamp=self.stamp_of(cycle), hardware="ethercat", cycle=cycle, period=self.config.cycle_period,
+            stamp=state.stamp, hardware="ethercat", cycle=cycle, period=self.config.cycle_period,
             buffer_depth=self._buffer.depth(cycle), trajectory_id=0 if sp is None else sp.trajectory_id,
             moving=bool(sp is not None and sp.moving and self._mode is _Mode.RUNNING),
             underrun=self._buffer.underrun, underrun_count=self._buffer.underrun_count,
@@ -458,12 +466,19 @@ class EthercatMaster(HardwareInterface):
             drive_error_codes=tuple(int(c) for c in self._error_codes),
             slave_al_states=al_states, slave_al_status_codes=al_codes,
             lost_frames=self.lost_frames, deadline_misses=self.deadline_misses,
-            cycle_period_mean=t.mean, cycle_period_p99=t.p99, cycle_period_max=t.max, cycle_jitter_max=t.jitter_max)
+            cycle_period_mean=t.mean, cycle_period_p99=t.p99, cycle_period_max=t.max, cycle_jitter_max=t.jitter_max,
+            **self._buffer.status_fields(), **self._gaps.status_fields())
 
     @property
     def fault(self) -> Optional[BusFault]:
         with self._lock:
             return self._fault
+
+    @property
+    def faults(self) -> Tuple[BusFault, ...]:
+        """Every fault the cycle raised since start (the last :data:`FAULT_HISTORY`), oldest first;
+        :attr:`fault` is the latched one that stopped the motion."""
+        return tuple(self._faults)
 
     @property
     def operational(self) -> bool:
@@ -513,18 +528,11 @@ class EthercatMaster(HardwareInterface):
             return
         if pysoem is None:
             raise BringUpError("pysoem is not installed (requirements.txt pins pysoem==1.1.13)")
-        for attempt in range(1, PROCESS_IMAGE_ATTEMPTS + 1):
-            try:
-                self._bring_up()
-                return
-            except ProcessImageMismatch as exc:
-                self._shutdown_bus()
-                if attempt == PROCESS_IMAGE_ATTEMPTS:
-                    raise
-                _LOG.warning("bring-up attempt %d: %s; configuring the bus once more", attempt, exc)
-            except BaseException:
-                self._shutdown_bus()
-                raise
+        try:
+            self._bring_up()
+        except BaseException:
+            self._shutdown_bus()
+            raise
 
     def _bring_up(self):
         cfg = self.config
@@ -687,9 +695,13 @@ class EthercatMaster(HardwareInterface):
     # ================================================================ shutdown
     def stop(self) -> None:
         """Disable every drive (DISABLE_OPERATION, then DISABLE_VOLTAGE), stop the threads, INIT, close."""
-        if self._running and self._cycle_thread is not None:
+        if self._running and self._cycle_thread is not None and self._cycle_thread.is_alive():
+            self._disabled.clear()
             self._mode = _Mode.DISABLING
-            time.sleep(max(0.05, 50 * self.config.cycle_period))
+            # the cycle sets the event once every statusword reads de-energised (CiA 402 0x6041)
+            if not self._disabled.wait(self.config.enable_timeout):
+                _LOG.warning("stop: drives still %s after %.1f s; closing the bus anyway",
+                             [st.value for st in self._states], self.config.enable_timeout)
         self._running = False
         self._supervisor_wake.set()
         for t in (self._cycle_thread, self._supervisor_thread):
@@ -737,24 +749,28 @@ class EthercatMaster(HardwareInterface):
                     pass
             else:
                 self._sleeper.sleep_until(deadline)
+            stall, self._stall_request = self._stall_request, 0.0
+            if stall:
+                time.sleep(stall)  # injected host stall (inject_stall): the cycle is not run meanwhile
             now = time.monotonic_ns()
             late = now - deadline
             if late > miss_ns:
                 self.deadline_misses += 1
-                if late >= period_ns:  # whole periods lost: keep cycle numbers = bus time
-                    skipped = late // period_ns
-                    deadline += skipped * period_ns
-                    self._cycle += int(skipped)
+                if late >= period_ns:  # whole periods lost: back on the time grid (DC), one exchange
+                    deadline += (late // period_ns) * period_ns
             self._timing.record(now)
             bus.send_processdata(release_gil=True)
             wkc = bus.receive_processdata(self._receive_timeout_us, release_gil=True)
             received = time.monotonic_ns()
             try:
-                self._process(wkc)
+                # The cycle counter is the clock of execution: it advances only on a cycle with valid
+                # process data, so after a gap the next row follows the last one sent (no skipped rows).
+                if self._process(wkc, received):
+                    self._cycle += 1
             except Exception as exc:  # the cyclic path never throws: hold and report
                 self._raise_fault(BusFault(self._cycle, FaultCause.INTERNAL, detail=f"{type(exc).__name__}: {exc}"))
+                self._cycle += 1
             self._timing.record_work(received - now, time.monotonic_ns() - received)
-            self._cycle += 1
             deadline += period_ns + self._dc_correction(bus)
 
     def _dc_correction(self, bus):
@@ -782,31 +798,50 @@ class EthercatMaster(HardwareInterface):
         self._dc_offset_ns = max(-limit, min(limit, offset))
         return self._dc_offset_ns
 
-    def _process(self, wkc):
-        """Everything of one cycle after the frame came back (or not)."""
+    def _process(self, wkc, now_ns) -> bool:
+        """Everything of one cycle after the frame came back (or not); True when the inputs were valid.
+
+        Bus health is judged by time (``config.bus_timeout``): a cycle without valid process data
+        only counts (``lost_frames``); the fault comes when the last valid data is older than the
+        timeout, or when valid data arrives after a longer gap (the drives went without setpoints
+        that long). Gaps above 2 / 10 ms are counted by the gap counter either way.
+        """
         n = self._n
         mode = self._mode
+        now = now_ns * 1e-9
         if mode is _Mode.SAFEOP:
             # SAFE-OP slaves read inputs but ignore outputs: the working counter lacks 2 per slave.
-            if wkc >= self._expected_wkc - 2 * n:
-                self._decode_inputs()
-        elif wkc == self._expected_wkc:
+            valid = wkc >= self._expected_wkc - 2 * n
+        else:
+            valid = wkc == self._expected_wkc
+        watched = mode in (_Mode.RUNNING, _Mode.ENABLING) and self.fault is None
+        if watched and not self._watched:
+            self._last_valid = now  # the timeout runs from the start of the watch (enable, reset)
+        self._watched = watched
+        silent = now - self._last_valid
+        if valid:
             self._bad_streak = 0
+            self._gaps.record(now)
+            self._last_valid = now
+            if silent > self.config.bus_timeout and watched:
+                self._raise_fault(BusFault(self._cycle, FaultCause.PROCESS_DATA_TIMEOUT,
+                                           detail=f"no valid process data for {silent * 1e3:.1f} ms "
+                                                  f"> bus_timeout {self.config.bus_timeout * 1e3:.1f} ms"))
             self._decode_inputs()
         else:
             self.lost_frames += 1
             self._bad_streak += 1
-            if self._bad_streak >= self.config.fault_cycles and mode in (_Mode.RUNNING, _Mode.ENABLING) \
-                    and self.fault is None:
-                self._raise_fault(self._working_counter_fault(wkc))
+            if silent > self.config.bus_timeout and watched:
+                self._raise_fault(self._working_counter_fault(wkc, silent))
             # Inputs of this cycle are not trusted: keep the last measurement. A latched fault keeps
             # ramping the drives that still receive outputs; otherwise outputs are resent unchanged.
             if self._mode is _Mode.FAULTED and self._measured:
                 self._faulted_step(self._states)
                 self._stage_outputs()
-            return
+                return True
+            return False
         if not self._measured:
-            return
+            return True
         states = self._states
         if mode is _Mode.SAFEOP:
             self._target_counts = self._counts.copy()
@@ -822,8 +857,11 @@ class EthercatMaster(HardwareInterface):
         else:  # DISABLING
             self._controlword = [cia402.disable_controlword(s) for s in states]
             self._target_counts = self._counts.copy()
+            if all(s in DE_ENERGISED_STATES for s in states):
+                self._disabled.set()
         self._stage_outputs()
         self._publish_state()
+        return True
 
     def _decode_inputs(self):
         decode = cia402.decode_state
@@ -994,22 +1032,27 @@ class EthercatMaster(HardwareInterface):
             slave.output = pack(*out)
 
     def _publish_state(self):
-        state = JointStateData(self.stamp_of(self._cycle), self._cycle, self.config.joint_names,
+        self._stamp = self._clock()
+        state = JointStateData(self._stamp, self._cycle, self.config.joint_names,
                                self._position, self._velocity, np.zeros(self._n))
         with self._lock:
             self._state = state
+        sink = self.state_sink
+        if sink is not None:
+            sink.write(state)
 
     # ---------------------------------------------------------------- faults
     def _drive_fault(self, k, cause, detail) -> BusFault:
         s = self.config.slaves[k]
         return BusFault(self._cycle, cause, k, s.name, s.joint, error_code=int(self._error_codes[k]), detail=detail)
 
-    def _working_counter_fault(self, wkc) -> BusFault:
+    def _working_counter_fault(self, wkc, silent) -> BusFault:
         cfg = self.config
+        window = (f"for {silent * 1e3:.1f} ms > bus_timeout {cfg.bus_timeout * 1e3:.1f} ms "
+                  f"({self._bad_streak} consecutive cycles)")
         if wkc == EC_NOFRAME:
-            return BusFault(self._cycle, FaultCause.NO_FRAME,
-                            detail=f"no process-data frame came back for {self._bad_streak} consecutive cycles")
-        detail = f"working counter {wkc} != {self._expected_wkc} for {self._bad_streak} consecutive cycles"
+            return BusFault(self._cycle, FaultCause.NO_FRAME, detail=f"no process-data frame came back {window}")
+        detail = f"working counter {wkc} != {self._expected_wkc} {window}"
         per_slave = self._expected_wkc // len(cfg.slaves) if self._expected_wkc % len(cfg.slaves) == 0 else 0
         if per_slave and 0 <= wkc < self._expected_wkc and wkc % per_slave == 0:
             # Line topology: slaves answer in order, so the first silent slave is at wkc / per_slave.
@@ -1038,14 +1081,14 @@ class EthercatMaster(HardwareInterface):
             self._supervisor_wake.clear()
             if not self._running:
                 return
-            diagnosed = None
+            new_faults = 0
             while True:
                 try:
-                    fault = self._errors.get_nowait()
+                    self._faults.append(self._errors.get_nowait())
                 except queue.Empty:
                     break
-                diagnosed = fault
-            if diagnosed is not None:
+                new_faults += 1
+            if new_faults:
                 self._diagnose()
             request = self._reset_request
             if request is not None:

@@ -1,116 +1,32 @@
-"""Simulated drives behind the :class:`~industrial_motion.hardware.interface.HardwareInterface`.
+"""Simulated CSP drives (the servo model of :mod:`industrial_motion.hardware.servo_model`) played
+from the setpoint buffer, one cycle per bus period, in a thread of their own.
 
-Each joint is a drive in cyclic synchronous position mode (CSP, CiA 402 mode 8) modelled as a
-proportional position loop with velocity feed-forward and a finite bandwidth, whose velocity
-command is saturated in velocity and in acceleration:
-
-.. math::
-
-    \\dot q_{cmd,k} = \\mathrm{sat}_{v}\\big(k_{ff}\\,\\dot q_{sp,k} + \\omega_b (q_{sp,k} - q_k)\\big),\\qquad
-    \\dot q_{k+1} = \\dot q_k + \\mathrm{sat}_{a\\,T}(\\dot q_{cmd,k} - \\dot q_k),\\qquad
-    q_{k+1} = q_k + T\\,\\tfrac12(\\dot q_k + \\dot q_{k+1})
-
-with :math:`\\omega_b = 2\\pi f_b` (rad/s), the bus period :math:`T` and a setpoint applied one
-cycle after it was written (the bus transport delay of a real CSP drive). The following error
-:math:`q_{sp} - q` is therefore non-zero whenever the setpoint accelerates, and grows without
-bound when the setpoint asks for more than the saturation allows.
-
-The cycle loop runs in its own thread and only indexes the precomputed setpoint buffer.
+The cycle loop only indexes the precomputed setpoint buffer.
 """
+import os
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.hardware.interface import (CycleStatistics, HardwareInterface, HardwareStatusData,
-                                                  JointStateData, Setpoint, SetpointBuffer)
+from industrial_motion.hardware.buffer import SetpointBuffer
+from industrial_motion.hardware.interface import (CycleStatistics, GapCounter, HardwareInterface, HardwareStatusData,
+                                                  JointStateData, ResetResult, Setpoint)
+from industrial_motion.hardware.servo_model import SimulatedDrives
 
-#: Hz, default position-loop bandwidth of the simulated drives.
-DEFAULT_BANDWIDTH = 40.0
-#: Drive saturation relative to the planning limits of the robot model (drives are sized larger).
-DEFAULT_SATURATION_FACTOR = 1.5
 #: Cycles the loop may fall behind before it resynchronises instead of catching up. Catching up keeps
 #: the cycle <-> time mapping of the stamps exact (the trajectory server schedules by it); a burst of
 #: 1000 simulated cycles costs ~20-50 ms of CPU. Each resynchronisation counts as a deadline miss.
 MAX_CATCH_UP_CYCLES = 1000
+#: s. A wake-up of the simulated cycle later than this after the previous one is a fault (the
+#: counterpart of the EtherCAT master's bus_timeout): the sim stops and holds until reset.
+DEFAULT_STALL_TIMEOUT = 0.05
+#: SCHED_FIFO priority of the simulated cycle thread when permitted (0: ordinary scheduling).
+DEFAULT_REALTIME_PRIORITY = 70
 #: CiA 402 state name reported for every simulated drive while the loop runs.
 DRIVE_STATE_OPERATION_ENABLED = "OPERATION_ENABLED"
 DRIVE_STATE_SWITCH_ON_DISABLED = "SWITCH_ON_DISABLED"
-
-
-@dataclass(frozen=True)
-class ServoModel:
-    """Parameters of the simulated CSP drives.
-
-    Attributes
-    ----------
-    bandwidth : float, Hz
-        Position-loop bandwidth :math:`f_b`.
-    velocity_feedforward : float
-        Gain :math:`k_{ff}` of the setpoint velocity fed forward (1 = full feed-forward).
-    max_velocity : (n,) array, rad/s
-        Velocity saturation.
-    max_acceleration : (n,) array, rad/s^2
-        Acceleration saturation.
-    """
-
-    bandwidth: float
-    velocity_feedforward: float
-    max_velocity: np.ndarray
-    max_acceleration: np.ndarray
-
-    @staticmethod
-    def for_limits(max_velocity, max_acceleration, bandwidth=DEFAULT_BANDWIDTH,
-                   saturation_factor=DEFAULT_SATURATION_FACTOR, velocity_feedforward=1.0):
-        """Servo model whose saturation is ``saturation_factor`` times the planning limits."""
-        return ServoModel(float(bandwidth), float(velocity_feedforward),
-                          saturation_factor * np.asarray(max_velocity, dtype=float),
-                          saturation_factor * np.asarray(max_acceleration, dtype=float))
-
-
-class SimulatedDrives:
-    """State of n simulated drives stepped once per bus cycle (vectorised over joints).
-
-    Parameters
-    ----------
-    servo : ServoModel
-    period : float, s
-    initial_position : (n,) array, rad
-    """
-
-    def __init__(self, servo, period, initial_position):
-        self.servo = servo
-        self.period = float(period)
-        self.position = np.array(initial_position, dtype=float)
-        self.velocity = np.zeros_like(self.position)
-        n = self.position.shape[0]
-        if servo.max_velocity.shape != (n,) or servo.max_acceleration.shape != (n,):
-            raise InvalidInput(f"ServoModel limits must have shape ({n},), got {servo.max_velocity.shape} "
-                               f"and {servo.max_acceleration.shape}")
-        if not servo.bandwidth > 0.0 or servo.bandwidth * self.period >= 0.5 / np.pi:
-            raise InvalidInput(f"ServoModel.bandwidth {servo.bandwidth} Hz must be in (0, {0.5 / np.pi / period:.1f}) "
-                               f"Hz for a stable loop at period {period} s")
-        self._pending = None  # setpoint written this cycle, applied at the next step (transport delay)
-
-    def write(self, position, velocity):
-        """Latch a setpoint; it takes effect at the next :meth:`step` (one-cycle transport delay)."""
-        self._pending = (np.asarray(position, dtype=float), np.asarray(velocity, dtype=float))
-
-    def step(self):
-        """Advance the drives by one period with the latched setpoint (holds when none was written)."""
-        if self._pending is None:
-            target_p, target_v = self.position, np.zeros_like(self.position)
-        else:
-            target_p, target_v = self._pending
-        s = self.servo
-        v_cmd = s.velocity_feedforward * target_v + 2.0 * np.pi * s.bandwidth * (target_p - self.position)
-        v_cmd = np.clip(v_cmd, -s.max_velocity, s.max_velocity)
-        dv_max = s.max_acceleration * self.period
-        v_new = self.velocity + np.clip(v_cmd - self.velocity, -dv_max, dv_max)
-        self.position = self.position + 0.5 * self.period * (self.velocity + v_new)
-        self.velocity = v_new
 
 
 class SimulatedHardware(HardwareInterface):
@@ -128,19 +44,33 @@ class SimulatedHardware(HardwareInterface):
     clock : callable -> float, s
         Time source for the stamps (``rospy.get_time`` in the node, ``time.time`` by default).
         The cycle pacing always uses ``time.monotonic``.
+    realtime_priority : int
+        SCHED_FIFO priority of the cycle thread when permitted (0: ordinary scheduling).
+    stall_timeout : float, s
+        The loop waking up later than this after its previous wake-up is a fault: the buffer
+        halts (synchronized stop, then hold) and chunks are refused until :meth:`reset`. Shorter
+        stalls are caught up cycle by cycle (no row skipped) and counted in the status gaps.
     """
 
-    def __init__(self, joint_names, period, max_acceleration, servo, initial_position, clock=time.time):
+    def __init__(self, joint_names, period, max_acceleration, servo, initial_position, clock=time.time,
+                 realtime_priority=DEFAULT_REALTIME_PRIORITY, stall_timeout=DEFAULT_STALL_TIMEOUT):
         self._joint_names = tuple(joint_names)
         self._period = float(period)
         self._buffer = SetpointBuffer(self._joint_names, self._period, max_acceleration)
         self.drives = SimulatedDrives(servo, self._period, initial_position)
         self._clock = clock
+        self._realtime_priority = int(realtime_priority)
+        self._stall_timeout = float(stall_timeout)
+        self._stall_request = 0.0
+        self._fault = ""
+        #: Linux TID of the cycle thread (CPU accounting, affinity), set when it runs.
+        self.cycle_thread_native_id = None
         self._lock = threading.Lock()
         self._cycle = 0
         self._epoch = clock()  # stamp of cycle 0; stamp(c) = epoch + c * period
         self._last_setpoint = None
         self._stats = CycleStatistics(self._period)
+        self._gaps = GapCounter()
         self._thread = None
         self._running = threading.Event()
         self._state = self._snapshot()
@@ -182,10 +112,30 @@ class SimulatedHardware(HardwareInterface):
             stamp=self.stamp_of(cycle), hardware="sim", cycle=cycle, period=self._period,
             buffer_depth=self._buffer.depth(cycle), trajectory_id=0 if sp is None else sp.trajectory_id,
             moving=False if sp is None else sp.moving, underrun=self._buffer.underrun,
-            underrun_count=self._buffer.underrun_count, fault=False, fault_message="",
+            underrun_count=self._buffer.underrun_count, fault=bool(self._fault), fault_message=self._fault,
             joint_names=self._joint_names, drive_states=(state,) * n, drive_error_codes=(0,) * n,
             deadline_misses=self._stats.deadline_misses, cycle_period_mean=mean, cycle_period_p99=p99,
-            cycle_period_max=pmax, cycle_jitter_max=jitter)
+            cycle_period_max=pmax, cycle_jitter_max=jitter, **self._buffer.status_fields(),
+            **self._gaps.status_fields())
+
+    def inject_stall(self, seconds):
+        """Let the cycle loop sleep ``seconds`` once: a host stall on purpose (tests, benches)."""
+        if not (np.isfinite(seconds) and 0.0 < seconds <= 1.0):
+            raise InvalidInput(f"inject_stall seconds = {seconds} must be in (0, 1] s")
+        self._stall_request = float(seconds)
+
+    @property
+    def fault(self) -> str:
+        """Message of the latched fault ("" when none)."""
+        return self._fault
+
+    def reset(self) -> ResetResult:
+        """Clear a latched stall fault; the drives hold where they stopped and chunks are accepted."""
+        if not self._fault:
+            return ResetResult(True, "no fault; holding")
+        message, self._fault = self._fault, ""
+        self._buffer.resume()
+        return ResetResult(True, f"fault cleared ({message}); holding the actual position")
 
     def cycle_periods_since(self, cycle):
         """Start-to-start periods of the executed cycles from index ``cycle`` on, as measured by the
@@ -201,6 +151,7 @@ class SimulatedHardware(HardwareInterface):
         self._running.set()
         self._thread = threading.Thread(target=self._run, name="sim_hardware_cycle", daemon=True)
         self._thread.start()
+        self.cycle_thread_native_id = self._thread.native_id  # known once start() returned
 
     def stop(self):
         self._running.clear()
@@ -217,8 +168,12 @@ class SimulatedHardware(HardwareInterface):
             cycle = self._cycle
         sp = self._buffer.next_setpoint(cycle, self.drives.position, self.drives.velocity)
         self.write(sp)
+        state = self._snapshot()
         with self._lock:
-            self._state = self._snapshot()
+            self._state = state
+        sink = self.state_sink
+        if sink is not None:
+            sink.write(state)
 
     def _snapshot(self):
         return JointStateData(self.stamp_of(self._cycle), self._cycle, self._joint_names,
@@ -226,9 +181,23 @@ class SimulatedHardware(HardwareInterface):
                               np.zeros_like(self.drives.position))
 
     def _run(self):
+        if self._realtime_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._realtime_priority))
+            except OSError:
+                pass  # ordinary scheduling: the sim is only later, never wrong
         next_time = time.monotonic()
+        last_wake = next_time
         while self._running.is_set():
+            stall, self._stall_request = self._stall_request, 0.0
+            if stall:
+                time.sleep(stall)  # injected host stall (inject_stall)
             now = time.monotonic()
+            if now - last_wake > self._stall_timeout and not self._fault:
+                self._fault = (f"sim: no cycle for {(now - last_wake) * 1e3:.1f} ms > stall_timeout "
+                               f"{self._stall_timeout * 1e3:.1f} ms; stopped, holding until reset [cycle {self._cycle}]")
+                self._buffer.halt()
+            last_wake = now
             behind = int((now - next_time) / self._period)
             if behind > MAX_CATCH_UP_CYCLES:
                 # The process was descheduled for long: resynchronise (the sim's clock then lags).
@@ -237,7 +206,9 @@ class SimulatedHardware(HardwareInterface):
                 with self._lock:
                     self._epoch = self._clock() - self._cycle * self._period
             while next_time <= now:
-                self._stats.tick(time.monotonic())
+                tick = time.monotonic()
+                self._stats.tick(tick)
+                self._gaps.record(tick)
                 self.run_cycle()
                 next_time += self._period
             time.sleep(max(0.0, next_time - time.monotonic()))
