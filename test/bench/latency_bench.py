@@ -110,7 +110,8 @@ def main():
         goal = start.copy()
         goal[:3, 3] += [0.0, 0.15, -0.1]
         lin = fx.lin_request(goal, 0.3, execute=False)
-        circ = PlanMotionRequest(motion_type=PlanMotionRequest.CIRC, goal_pose=lin.goal_pose, tcp_speed=0.3)
+        circ = PlanMotionRequest(motion_type=PlanMotionRequest.CIRC, goal_pose=lin.goal_pose, tcp_speed=0.3,
+                                 circ_aux_mode=PlanMotionRequest.AUX_INTERIM)
         circ.circ_aux_point.x, circ.circ_aux_point.y, circ.circ_aux_point.z = start[:3, 3] + [0.0, 0.1, 0.05]
         ptp = PlanMotionRequest(motion_type=PlanMotionRequest.PTP,
                                 goal_joint_positions=[0.5, 0.3, -0.2, 0.3, 0.8, 0.2])

@@ -572,10 +572,34 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
         slaves=slaves)
 
 
-def load_config(path: str, interface: Optional[str] = None) -> EthercatConfig:
-    """Read and validate config/ethercat.yaml (see :func:`config_from_dict`)."""
+def check_drives_cover(config: EthercatConfig, joint_names) -> None:
+    """Every joint of the robot (``joint_names``, the planning group) has exactly one drive on the bus,
+    and every drive moves a joint of the robot.
+
+    Raises
+    ------
+    EthercatConfigError
+        Naming the joint without a drive, or the slave whose joint the robot does not have.
+    """
+    driven = config.joint_names
+    for name in joint_names:
+        if name not in driven:
+            raise EthercatConfigError(f"joint '{name}' of the robot has no drive: no slaves[].joint is '{name}' "
+                                      f"(the slaves drive {list(driven)})")
+    for k, slave in enumerate(config.slaves):
+        if slave.joint not in joint_names:
+            raise EthercatConfigError(f"slaves[{k}].joint = '{slave.joint}' is not a joint of the robot "
+                                      f"{list(joint_names)}")
+
+
+def load_config(path: str, interface: Optional[str] = None, joint_names=None) -> EthercatConfig:
+    """Read and validate config/ethercat.yaml (see :func:`config_from_dict`); with ``joint_names`` (the
+    robot's joints) also :func:`check_drives_cover`."""
     import yaml  # PyYAML; only needed when reading a file
 
     with open(path) as f:
         raw = yaml.safe_load(f)
-    return config_from_dict(raw, interface=interface)
+    config = config_from_dict(raw, interface=interface)
+    if joint_names is not None:
+        check_drives_cover(config, tuple(joint_names))
+    return config

@@ -573,7 +573,18 @@ def _positive(value, what):
     return float(value)
 
 
+def _only_tightens(joint, lo, hi):
+    """Config position limits [lo, hi] must lie within the URDF's (MoveIt's joint_limits.yaml rule)."""
+    if joint.type == "continuous" or joint.limit is None:
+        return
+    if lo < joint.limit.lower or hi > joint.limit.upper:
+        raise InvalidRobotConfig(f"joint_limits.{joint.name} position range [{lo:g}, {hi:g}] rad is outside the URDF "
+                                 f"limits [{joint.limit.lower:g}, {joint.limit.upper:g}] rad of joint {joint.name!r}; "
+                                 f"joint_limits may only tighten the URDF")
+
+
 def _joint_limits(movable, limits):
+    """Per-joint limits from the config's joint_limits, which may only tighten the URDF's (as MoveIt's)."""
     n = len(movable)
     lower, upper, vmax, amax, jmax = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for i, j in enumerate(movable):
@@ -591,11 +602,17 @@ def _joint_limits(movable, limits):
             lo, hi = j.limit.lower, j.limit.upper
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (lo, hi)) or not lo < hi:
             raise InvalidRobotConfig(f"joint {j.name!r} position limits [{lo}, {hi}] are not a finite interval lower < upper")
+        _only_tightens(j, lo, hi)
         lower[i], upper[i] = lo, hi
         if entry.get("has_velocity_limits", True) is False:
             raise InvalidRobotConfig(f"joint_limits.{j.name}.has_velocity_limits is false; the planner needs a velocity limit")
         if "max_velocity" in entry:
             vmax[i] = _positive(entry["max_velocity"], f"joint_limits.{j.name}.max_velocity")
+            urdf_v = j.limit.velocity if j.limit is not None else None
+            if urdf_v and vmax[i] > urdf_v:
+                raise InvalidRobotConfig(f"joint_limits.{j.name}.max_velocity = {vmax[i]:g} rad/s is above the URDF "
+                                         f"velocity limit {urdf_v:g} rad/s of joint {j.name!r}; joint_limits may only "
+                                         f"tighten the URDF")
         elif j.limit is not None and j.limit.velocity:
             vmax[i] = _positive(j.limit.velocity, f"URDF joint {j.name!r} limit velocity")
         else:

@@ -19,13 +19,14 @@ import abc
 import enum
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 
 from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
 from industrial_motion.errors import InvalidInput, MoveItErrorCode
 from industrial_motion.model.kinematics import fk, fk_batch
+from industrial_motion.planning.plan_summary import summarize
 from industrial_motion.planning.ompl_planner import DEFAULT_PLANNER, OmplPlanner, StartOutOfLimits, check_joint_limits
 from industrial_motion.planning.joint_path import joint_path
 from industrial_motion.timing.spline import validate_scaling
@@ -49,10 +50,10 @@ class MotionType(enum.IntEnum):
 
 
 class AuxMode(enum.IntEnum):
-    """srv/PlanMotion.srv circ_aux_mode."""
+    """srv/PlanMotion.srv circ_aux_mode of a given auxiliary point (AUX_NONE 0 = absent: aux_point None)."""
 
-    INTERIM = 0
-    CENTER = 1
+    INTERIM = 1
+    CENTER = 2
 
 
 class InvalidMotionRequest(InvalidInput):
@@ -103,7 +104,8 @@ class MotionRequest:
     start_position : (n,) array, rad
     goal_position : (n,) array, rad, or None — joint goal in planning-group order
     base_M_goal : (4, 4) array or None — TCP goal pose in the base frame
-    aux_point : (3,) array, m, or None — CIRC interim or centre point in the base frame
+    aux_point : (3,) array, m, or None — CIRC interim or centre point in the base frame (None = absent:
+        rejected by CIRC; PTP and LIN reject a given one)
     aux_mode : AuxMode
     tcp_speed : float, m/s (0 = default)
     velocity_scaling, acceleration_scaling : float in (0, 1] (0 = 1)
@@ -148,6 +150,9 @@ class MotionPlan:
     planning_time : float, s — wall time of :meth:`TrajectoryGenerator.generate`
     duration : float, s — trajectory duration
     detail : str — planner used, waypoints, deviations
+    warnings : tuple of str — what the limits changed (the speed rule of plan_summary)
+    path_length : float, m — TCP path length
+    max_tcp_speed : float, m/s — peak TCP speed of the trajectory
     """
 
     motion_type: MotionType
@@ -156,6 +161,9 @@ class MotionPlan:
     planning_time: float
     duration: float
     detail: str = ""
+    warnings: Tuple[str, ...] = ()
+    path_length: float = 0.0
+    max_tcp_speed: float = 0.0
 
 
 def _scaling(name, value):
@@ -210,8 +218,10 @@ class TrajectoryGenerator(abc.ABC):
                                      samples.velocities, samples.accelerations)
         if tcp_poses is None:  # PTP: the TCP path of the sent trajectory
             tcp_poses = fk_batch(self.model, trajectory.positions)
+        summary = summarize(self.model, trajectory, self._commanded_speed(request), info.velocity_scaling)
         return MotionPlan(self.motion_type, trajectory, tcp_poses, time.perf_counter() - t_begin,
-                          float(trajectory.duration), detail)
+                          float(trajectory.duration), detail, summary.warnings, summary.path_length,
+                          summary.max_tcp_speed)
 
     # ------------------------------------------------------------------ shared steps
     def _validate(self, request):
@@ -226,11 +236,18 @@ class TrajectoryGenerator(abc.ABC):
             raise InvalidMotionRequest("exactly one goal is needed: goal_joint_positions or goal_pose")
         if request.goal_position is not None:
             model.check_configuration(request.goal_position, "goal_joint_positions")
+        if request.aux_point is not None and self.motion_type != MotionType.CIRC:
+            raise InvalidMotionRequest(f"circ_aux_point is given for a {self.motion_type.name} motion: "
+                                       f"only CIRC takes an auxiliary point")
         return (_scaling("velocity_scaling", request.velocity_scaling),
                 _scaling("acceleration_scaling", request.acceleration_scaling))
 
     def _validate_command(self, request):
         """Command-specific checks (default: none)."""
+
+    def _commanded_speed(self, request):
+        """TCP speed asked for, m/s, or None when the motion type has none (PTP)."""
+        return None
 
     def _plan_info(self, request, scalings):
         """Shared goal parsing: the start pose, the goal pose (FK of a joint goal); ``scalings`` from _validate."""
@@ -279,8 +296,11 @@ class _CartesianGenerator(TrajectoryGenerator):
     def _cartesian_path(self, request, info):
         """The CartesianPath of the command."""
 
+    def _commanded_speed(self, request):
+        return float(request.tcp_speed) or self.config.default_tcp_speed
+
     def _plan(self, request, info):
-        speed = float(request.tcp_speed) or self.config.default_tcp_speed
+        speed = self._commanded_speed(request)
         cart = self._cartesian_path(request, info)
         jp = joint_path(self.model, cart, info.start_position, self.scene)
         constraint = CartesianConstraint.from_limits(jp.s, speed, self.model.cartesian_limits, jp.angle)
@@ -307,12 +327,13 @@ class CircGenerator(_CartesianGenerator):
     def _validate_command(self, request):
         super()._validate_command(request)
         if request.aux_point is None:
-            raise InvalidMotionRequest("CIRC needs circ_aux_point")
+            raise InvalidMotionRequest("CIRC needs an auxiliary point and none was given: set circ_aux_mode to "
+                                       "AUX_INTERIM or AUX_CENTER and circ_aux_point")
         aux = np.asarray(request.aux_point, dtype=float)
         if aux.shape != (3,) or not np.all(np.isfinite(aux)):
             raise InvalidMotionRequest(f"circ_aux_point {aux.tolist()} must be 3 finite values, m")
         if request.aux_mode not in (AuxMode.INTERIM, AuxMode.CENTER):
-            raise InvalidMotionRequest(f"circ_aux_mode = {request.aux_mode} must be AUX_INTERIM 0 or AUX_CENTER 1")
+            raise InvalidMotionRequest(f"circ_aux_mode = {request.aux_mode} must be AUX_INTERIM 1 or AUX_CENTER 2")
 
     def _cartesian_path(self, request, info):
         aux = np.asarray(request.aux_point, dtype=float)

@@ -175,19 +175,32 @@ def joint_state_to_msg(state: JointStateData):
     return msg
 
 
-def ordered_positions(msg, joint_names):
+def ordered_positions(msg, joint_names, field="joint_states"):
     """(n,) positions and velocities of ``joint_names`` from a sensor_msgs/JointState.
+
+    ``velocity`` may be empty (zeros are returned); ``position`` must have one value per name.
+    ``field`` names the message in error messages (e.g. "start_state").
 
     Raises
     ------
     InvalidInput
-        When a joint is missing from the message.
+        When a joint is missing, a name repeats, or position/velocity do not have one value per name.
     """
-    index = {name: i for i, name in enumerate(msg.name)}
+    names = list(msg.name)
+    if len(msg.position) != len(names):
+        raise InvalidInput(f"{field}.position has {len(msg.position)} values for {len(names)} names {names}")
+    if len(msg.velocity) not in (0, len(names)):
+        raise InvalidInput(f"{field}.velocity has {len(msg.velocity)} values for {len(names)} names "
+                           f"(give one per name or none)")
+    index = {}
+    for i, name in enumerate(names):
+        if name in index:
+            raise InvalidInput(f"{field}.name[{i}] '{name}' repeats {field}.name[{index[name]}]")
+        index[name] = i
     missing = [name for name in joint_names if name not in index]
     if missing:
-        raise InvalidInput(f"joint_states lacks joints {missing} (has {list(msg.name)})")
+        raise InvalidInput(f"{field} lacks joints {missing} (has {names})")
     idx = [index[name] for name in joint_names]
     q = np.asarray(msg.position, dtype=float)[idx]
-    qd = np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity) == len(msg.name) else np.zeros(len(idx))
+    qd = np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity) else np.zeros(len(idx))
     return q, qd

@@ -33,6 +33,8 @@ from industrial_motion.srv import ApplyScene, ApplySceneResponse, PlanMotion, Pl
 from industrial_motion.planning.generators import (AuxMode, InvalidMotionRequest, MotionRequest, MotionType,
                                                     make_generators)
 
+#: |norm - 1| of goal_pose.pose.orientation above which its normalisation is reported as a warning.
+QUATERNION_NORM_TOLERANCE = 1e-6
 #: s, how long ``execute`` waits for the action server to accept the goal.
 ACCEPT_TIMEOUT = 2.0
 #: s, how long ``execute`` waits for the action server to appear.
@@ -100,10 +102,13 @@ class PlannerNode:
             start_state = self._current_joint_state()
             if start_state is None:
                 raise StartStateUnavailable("start_state is empty and nothing was received on joint_states")
+            field = "joint_states"
+        else:
+            field = "start_state"
         try:
-            q, _ = ordered_positions(start_state, self.model.joint_names)
+            q, _ = ordered_positions(start_state, self.model.joint_names, field)
         except InvalidInput as exc:
-            raise StartStateUnavailable(f"start_state: {exc}") from None
+            raise StartStateUnavailable(str(exc)) from None
         return q
 
     def _base_M_frame(self, frame_id, q_start):
@@ -132,23 +137,44 @@ class PlannerNode:
             q[self.model.joint_names.index(name)] = values[i]
         return q
 
-    def motion_request(self, req):
-        """Core MotionRequest of a PlanMotion request (raises MotionError subclasses)."""
+    @staticmethod
+    def _goal_pose_matrix(pose, warnings):
+        """(4, 4) of goal_pose.pose; a non-unit quaternion is normalised with a warning, norm 0 rejected."""
+        o = pose.orientation
+        norm = float(np.linalg.norm([o.x, o.y, o.z, o.w]))
+        try:
+            base_M_goal = matrix_from_pose(pose)
+        except InvalidInput as exc:
+            raise InvalidMotionRequest(f"goal_pose.pose: {exc}") from None
+        if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            warnings.append(f"goal_pose.pose.orientation ({o.x:g}, {o.y:g}, {o.z:g}, {o.w:g}) has norm {norm:.6g}: "
+                            f"normalised")
+        return base_M_goal
+
+    def motion_request(self, req, warnings=None):
+        """Core MotionRequest of a PlanMotion request (raises MotionError subclasses).
+
+        ``warnings`` (a list) receives what was changed to make the request usable (srv rule).
+        """
+        warnings = [] if warnings is None else warnings
         if req.motion_type not in (MotionType.PTP, MotionType.LIN, MotionType.CIRC):
             raise InvalidMotionRequest(f"motion_type = {req.motion_type} must be PTP 0, LIN 1 or CIRC 2")
+        if req.circ_aux_mode not in (req.AUX_NONE, req.AUX_INTERIM, req.AUX_CENTER):
+            raise InvalidMotionRequest(f"circ_aux_mode = {req.circ_aux_mode} must be AUX_NONE 0, AUX_INTERIM 1 or "
+                                       f"AUX_CENTER 2")
         q0 = self._start_position(req.start_state)
-        goal_q, base_M_goal, aux = None, None, None
+        goal_q, base_M_goal, aux, aux_mode = None, None, None, AuxMode.INTERIM
         if len(req.goal_joint_positions):
             goal_q = self._goal_position(req, q0)
         else:
             base_M_frame = self._base_M_frame(req.goal_pose.header.frame_id, q0)
-            base_M_goal = base_M_frame @ matrix_from_pose(req.goal_pose.pose)
-        if req.motion_type == MotionType.CIRC:
+            base_M_goal = base_M_frame @ self._goal_pose_matrix(req.goal_pose.pose, warnings)
+        if req.circ_aux_mode != req.AUX_NONE:
             base_M_frame = self._base_M_frame(req.goal_pose.header.frame_id, q0)
             p = req.circ_aux_point
             aux = (base_M_frame @ np.array([p.x, p.y, p.z, 1.0]))[:3]
-        return MotionRequest(MotionType(req.motion_type), q0, goal_q, base_M_goal, aux,
-                             AuxMode(req.circ_aux_mode) if req.circ_aux_mode in (0, 1) else req.circ_aux_mode,
+            aux_mode = AuxMode(req.circ_aux_mode)
+        return MotionRequest(MotionType(req.motion_type), q0, goal_q, base_M_goal, aux, aux_mode,
                              req.tcp_speed, req.velocity_scaling, req.acceleration_scaling, req.planner_id,
                              req.planning_time)
 
@@ -156,17 +182,26 @@ class PlannerNode:
     def _on_plan(self, req):
         res = PlanMotionResponse()
         try:
+            warnings = []
             with self._lock:
-                request = self.motion_request(req)
+                request = self.motion_request(req, warnings)
                 plan = self.generators[request.motion_type].generate(request)
-            res.trajectory = trajectory_to_msg(plan.trajectory)
-            res.cartesian_path = pose_array_from_matrices(plan.tcp_poses, self.model.base_link)
+            trajectory = trajectory_to_msg(plan.trajectory)
+            if not req.summary_only:
+                res.trajectory = trajectory
+                res.cartesian_path = pose_array_from_matrices(plan.tcp_poses, self.model.base_link)
+            res.warnings = warnings + list(plan.warnings)
             res.planning_time = plan.planning_time
             res.trajectory_duration = plan.duration
+            res.trajectory_points = len(trajectory.points)
+            res.path_length = plan.path_length
+            res.max_tcp_speed = plan.max_tcp_speed
             self._last_path = plan.tcp_poses
             self._publish_markers()
-            if req.execute and len(res.trajectory.points) > 1:
-                self._execute(res.trajectory)
+            for line in res.warnings:
+                rospy.logwarn("plan_motion: %s", line)
+            if req.execute and len(trajectory.points) > 1:
+                self._execute(trajectory)
             res.error_code = MoveItErrorCode.SUCCESS
             res.error_message = plan.detail
         except MotionError as exc:
