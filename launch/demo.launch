@@ -1,8 +1,10 @@
 <?xml version="1.0"?>
 <!-- The paper's experiment end to end (§V, Fig. 8): the whole stack (bringup.launch), a rosbag of the
-     set and actual values, the OSMesa snapshot node, optionally rviz, and the demo node that runs
-     PTP (around the box) -> LIN -> CIRC -> PTP home. The demo node is required: when it has run
-     every motion the launch shuts down (rosbag gets SIGINT and closes the bag).
+     set and actual values, optionally rviz (with the snapshot node, which publishes the scene and the
+     executed path for it), and the demo node that runs PTP (around the box) -> LIN -> CIRC -> PTP home.
+     Nothing renders while the robot moves: scripts/demo_report draws the snapshots after the run.
+     The demo node is required: when it has run every motion the launch shuts down (rosbag gets SIGINT
+     and closes the bag).
        roslaunch industrial_motion demo.launch results_dir:=/tmp/run [hardware:=sim|ethercat] [rviz:=true]
      `make demo` (scripts/demo_run) picks the hardware, the results directory and a private master
      port, then writes the plots and report.md / report.html (scripts/demo_report). -->
@@ -11,7 +13,6 @@
   <arg name="results_dir"/>
   <arg name="rviz" default="false"/>
   <arg name="record" default="true"/>
-  <arg name="snapshots" default="true"/>
   <arg name="tcp_speed" default="0.10"/>          <!-- m/s, LIN and CIRC -->
   <arg name="scene_file" default="$(find industrial_motion)/config/scene.yaml"/>
   <!-- hardware:=ethercat: the master's NIC and (ethercat_virtual:=true) the veth peer the virtual drives
@@ -34,7 +35,7 @@
   <node if="$(arg record)" pkg="rosbag" type="record" name="demo_record" output="log"
         args="--tcpnodelay -O $(arg results_dir)/demo.bag joint_states hardware/setpoints hardware/status hardware/cycle_periods trajectory_server/state"/>
 
-  <node if="$(arg snapshots)" pkg="industrial_motion" type="snapshot" name="snapshot" output="log">
+  <node if="$(arg rviz)" pkg="industrial_motion" type="snapshot" name="snapshot" output="log">
     <param name="output_dir" value="$(arg results_dir)/snapshots"/>
     <param name="scene" value="$(arg scene_file)"/>
     <param name="width" value="800"/>
@@ -49,6 +50,5 @@
     <param name="results_dir" value="$(arg results_dir)"/>
     <param name="scene_file" value="$(arg scene_file)"/>
     <param name="tcp_speed" value="$(arg tcp_speed)"/>
-    <param name="snapshots" value="$(arg snapshots)"/>
   </node>
 </launch>

@@ -1,5 +1,7 @@
 """Tests of the result plots (industrial_motion.viz.plots): files are written, and what is drawn
 is the data given (read back from the figure's artists), in the units the axes say."""
+import dataclasses
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -10,7 +12,6 @@ from industrial_motion.viz import plots
 N = 6
 T = np.linspace(0.0, 2.0, 401)
 Q_SET = np.stack([0.3 * np.sin(T + i) for i in range(N)], axis=1)
-Q_ACT = Q_SET + 1e-3 * np.cos(3 * T)[:, None]
 
 
 def _png_ok(path, min_w=300, min_h=200):
@@ -22,49 +23,70 @@ def _png_ok(path, min_w=300, min_h=200):
     return img
 
 
-def test_joint_tracking_plot_draws_set_and_actual_in_degrees(tmp_path):
-    fig = plots.joint_tracking_figure(T, Q_SET, T, Q_ACT, [f"joint_{i + 1}" for i in range(N)])
+def _series(name, duration, q_offset=0.0, succeeded=True, ideal_dev=None, n=N):
+    """A MotionSeries with set = sin, actual = set + 1e-3 cos(3t), timed from its start."""
+    from industrial_motion.viz.series import MotionSeries
+
+    t = np.linspace(0.0, duration, int(duration * 200) + 1)
+    q_set = np.stack([0.3 * np.sin(t + i) + q_offset for i in range(n)], axis=1)
+    q_act = q_set + 1e-3 * np.cos(3 * t)[:, None]
+    p = np.stack([0.4 + 0.1 * t, 0.05 * t, 0.3 + 0 * t], axis=1)
+    dev = np.full(len(t), np.nan) if ideal_dev is None else np.full(len(t), ideal_dev)
+    return MotionSeries(name, "LIN", "SUCCESSFUL" if succeeded else "PATH_TOLERANCE_VIOLATED", succeeded, duration,
+                        t, q_set, p, t, q_act, q_set, q_act - q_set, p + [0, 0, 2e-4], p, np.full(len(t), 2e-4),
+                        dev, dev + 2e-4 if ideal_dev is not None else dev, np.zeros(0), np.zeros((0, n)))
+
+
+MOTIONS = [_series("ptp", 1.0), _series("lin", 2.0, 0.1), _series("circ", 0.5, 0.2, succeeded=False)]
+
+
+def test_motion_offsets_leave_out_the_idle_time_and_keep_each_motion_whole():
+    offsets, gap = plots.motion_offsets(MOTIONS)
+    np.testing.assert_allclose(offsets, [0.0, 1.0 + gap, 3.0 + 2 * gap])
+    assert gap == pytest.approx(plots.GAP_FRACTION * 3.5)
+
+
+def test_joint_tracking_plot_draws_each_motion_at_its_offset_in_degrees(tmp_path):
+    fig = plots.joint_tracking_figure(MOTIONS, [f"joint_{i + 1}" for i in range(N)], tolerance=0.1)
+    offsets, _ = plots.motion_offsets(MOTIONS)
     visible = [ax for ax in fig.axes if ax.get_visible()]
     assert len(visible) == N
     for i, ax in enumerate(visible):
-        set_line, act_line = ax.get_lines()
-        np.testing.assert_allclose(set_line.get_ydata(), np.degrees(Q_SET[:, i]))
-        np.testing.assert_allclose(act_line.get_ydata(), np.degrees(Q_ACT[:, i]))
+        lines = ax.get_lines()
+        assert len(lines) == 2 * len(MOTIONS)
+        for k, m in enumerate(MOTIONS):
+            set_line, act_line = lines[2 * k], lines[2 * k + 1]
+            np.testing.assert_allclose(set_line.get_xdata(), offsets[k] + m.t_set)
+            np.testing.assert_allclose(set_line.get_ydata(), np.degrees(m.q_set[:, i]))
+            np.testing.assert_allclose(act_line.get_ydata(), np.degrees(m.q_actual[:, i]))
         assert ax.get_title() == f"joint_{i + 1}"
-    phases = [("PTP", 0.0, 0.8), ("LIN", 0.8, 2.0)]
-    path = plots.plot_joint_tracking(T, Q_SET, T, Q_ACT, str(tmp_path / "a" / "joints.png"), phases=phases, dpi=60)
-    img = _png_ok(path)
-    # the shaded phase spans are drawn: their light fill colours appear in the image
-    fills = {tuple(int(PHASE_FILL[i:i + 2], 16) for i in (1, 3, 5)) for PHASE_FILL in plots.PHASE_COLORS[:2]}
-    colours = {tuple(c) for c in np.unique(img.reshape(-1, 3), axis=0)}
-    assert fills <= colours
-    with pytest.raises(InvalidInput, match="LIN"):
-        plots.joint_tracking_figure(T, Q_SET, T, Q_ACT, phases=[("LIN", 2.0, 1.0)])
+    assert "tolerance 5.73°: PASS" in fig._suptitle.get_text()
+    # the failed motion's label is drawn in red and names the result
+    labels = [t for t in visible[0].texts if "circ" in t.get_text()]
+    assert labels and "PATH_TOLERANCE_VIOLATED" in labels[0].get_text()
+    _png_ok(plots.plot_joint_tracking(MOTIONS, str(tmp_path / "a" / "joints.png"), dpi=60))
 
 
-def _arc(centre, radius, a0, a1, m):
-    a = np.linspace(a0, a1, m)
-    return np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full(m, centre[2])], 1)
+def test_joint_tracking_marks_fail_when_the_following_error_exceeds_the_tolerance():
+    fig = plots.joint_tracking_figure(MOTIONS, tolerance=1e-4)
+    assert fig._suptitle.get_text().endswith("FAIL")
 
 
-def test_tcp_path_plot_reports_the_deviation_from_the_ideal_arc(tmp_path):
-    ideal = _arc((0.4, 0.0, 0.5), 0.1, 0.0, np.pi, 2000)
-    p_set = _arc((0.4, 0.0, 0.5), 0.1, 0.0, np.pi, 300)
-    p_act = _arc((0.4, 0.0, 0.5), 0.1002, 0.0, np.pi, 300)   # 0.2 mm outside the arc
-    fig = plots.tcp_path_figure(p_set, p_act, {"ideal arc": ideal})
+def test_tcp_path_plot_draws_ideal_set_actual_and_the_magnified_deviation(tmp_path):
+    motions = [_series("lin", 1.0, ideal_dev=5e-6), _series("circ", 1.0, ideal_dev=5e-6)]
+    ideal = [("ideal line (lin)", motions[0].p_set), ("ideal arc (circ)", motions[1].p_set)]
+    fig = plots.tcp_path_figure(motions, ideal, planned_tolerance=1e-5, executed_tolerance=1e-3)
     ax3d, ax_dev = fig.axes[:2]
-    xs, ys, zs = ax3d.get_lines()[0].get_data_3d()
-    np.testing.assert_allclose(np.stack([xs, ys, zs], 1), p_set * 1e3)
-    dev_set, dev_act = (line.get_ydata() for line in ax_dev.get_lines())
-    assert dev_set.max() < 0.01            # mm: chords of a 2000-point ideal arc
-    np.testing.assert_allclose(dev_act, 0.2, atol=0.01)
-    _png_ok(plots.plot_tcp_path(p_set, p_act, str(tmp_path / "tcp.png"), {"ideal arc": ideal}, dpi=60))
-
-
-def test_distance_to_polyline_matches_closed_form_for_a_segment():
-    seg = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    pts = np.array([[0.5, 2.0, 0.0], [-1.0, 0.0, 0.0], [2.0, 0.0, 1.0], [0.3, 0.0, 0.0]])
-    np.testing.assert_allclose(plots.distance_to_polyline(pts, seg), [2.0, 1.0, np.sqrt(2.0), 0.0])
+    lines3d = ax3d.get_lines()
+    assert lines3d[0].get_linewidth() > lines3d[2].get_linewidth()      # the ideal is the wide line under set
+    xs, ys, zs = lines3d[2].get_data_3d()
+    np.testing.assert_allclose(np.stack([xs, ys, zs], 1), motions[0].p_set * 1e3)
+    dev = [ln for ln in ax_dev.get_lines() if len(ln.get_xdata()) == len(motions[0].t)]
+    np.testing.assert_allclose(dev[0].get_ydata(), 5.0)       # µm: set deviation
+    np.testing.assert_allclose(dev[1].get_ydata(), 205.0)     # µm: actual deviation
+    title = ax_dev.get_title()
+    assert "set max 5.0 µm ≤ 10 µm: PASS" in title and "actual max 205.0 µm ≤ 1000 µm: PASS" in title
+    _png_ok(plots.plot_tcp_path(motions, str(tmp_path / "tcp.png"), ideal, dpi=60))
 
 
 def _poly_derivatives(coeffs, t):
@@ -91,13 +113,36 @@ def test_interpolation_comparison_draws_each_method_per_joint_and_quantity(tmp_p
     _png_ok(plots.plot_interpolation_comparison(methods, str(tmp_path / "smooth.png"), joints=[0, 1], dpi=60))
 
 
-def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm(tmp_path):
-    err = Q_ACT - Q_SET
-    tcp = np.abs(np.sin(T)) * 5e-4
-    fig = plots.tracking_error_figure(T, err, tcp_error=tcp)
-    np.testing.assert_allclose(fig.axes[0].get_lines()[0].get_ydata(), np.degrees(err[:, 0]) * 1e3)
-    np.testing.assert_allclose(fig.axes[1].get_lines()[0].get_ydata(), tcp * 1e3)
-    _png_ok(plots.plot_tracking_error(T, err, str(tmp_path / "err.png"), tcp_error=tcp, dpi=60))
+def test_interpolation_comparison_draws_impulses_for_linear_and_the_jerk_limit():
+    quintic = _poly_derivatives([[0, 0, 0, 10, -15, 6]] * N, T / 2.0)
+    linear_v = np.where(T < 1.0, 0.5, 1.0)[:, None] * np.ones(N)
+    methods = {"quintic": (T,) + quintic, "linear": (T, linear_v, None, None)}
+    jumps = np.array([[0.5] * N, [0.5] * N, [-1.0] * N])
+    fig = plots.interpolation_comparison_figure(methods, joints=[0], impulses={"linear": ([0.0, 1.0, 2.0], jumps)},
+                                                max_jerk=np.full(N, 100.0))
+    axes = np.array(fig.axes).reshape(3, 1)
+    # no zero line for the linear acceleration: one arrow per knot instead, pointing the jump's way
+    assert len([ln for ln in axes[1, 0].get_lines() if len(ln.get_xdata()) == len(T)]) == 1
+    arrows = [a for a in axes[1, 0].texts if hasattr(a, "arrow_patch")]
+    assert len(arrows) == 3 and arrows[2].xy[1] < 0 < arrows[0].xy[1]
+    limits = [ln.get_ydata()[0] for ln in axes[2, 0].get_lines() if len(ln.get_xdata()) == 2]
+    assert sorted(limits) == [-100.0, 100.0]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0].startswith("quintic (peak |jerk| 60") and labels[0].endswith("PASS)")
+    assert "impulses" in labels[1]
+
+
+def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm_with_marks(tmp_path):
+    fig = plots.tracking_error_figure(MOTIONS, following_tolerance=0.1, tcp_tolerance=1e-3)
+    offsets, _ = plots.motion_offsets(MOTIONS)
+    first = fig.axes[0].get_lines()[0]
+    np.testing.assert_allclose(first.get_xdata(), offsets[0] + MOTIONS[0].t)
+    np.testing.assert_allclose(first.get_ydata(), np.degrees(MOTIONS[0].following_error[:, 0]) * 1e3)
+    np.testing.assert_allclose(fig.axes[1].get_lines()[0].get_ydata(), MOTIONS[0].tcp_error * 1e3)
+    assert fig.axes[0].get_title().endswith("PASS") and fig.axes[1].get_title().endswith("PASS")
+    fig = plots.tracking_error_figure(MOTIONS, tcp_tolerance=1e-4)
+    assert fig.axes[1].get_title().endswith("FAIL")
+    _png_ok(plots.plot_tracking_error(MOTIONS, str(tmp_path / "err.png"), dpi=60))
 
 
 def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
@@ -111,15 +156,18 @@ def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
     assert counts == 5000
     text = fig.axes[0].texts[0].get_text()
     assert "max" in text and "1400.00" in text
+    assert fig.axes[0].get_title().endswith("0 deadline misses, tolerance 0: PASS")
+    periods[200] = 2.5e-3
+    assert plots.cycle_histogram_figure(periods, 1e-3).axes[0].get_title().endswith("1 deadline misses, tolerance 0: FAIL")
     _png_ok(plots.plot_cycle_histogram(periods, 1e-3, str(tmp_path / "cycle.png"), dpi=60))
 
 
-def test_mismatched_shapes_are_rejected_naming_the_field():
-    with pytest.raises(InvalidInput, match="q_actual"):
-        plots.joint_tracking_figure(T, Q_SET, T, Q_ACT[:, :3])
-    with pytest.raises(InvalidInput, match="t_set"):
-        plots.joint_tracking_figure(T[:-1], Q_SET, T, Q_ACT)
-    with pytest.raises(InvalidInput, match="p_set"):
-        plots.tcp_path_figure(np.zeros((4, 2)), np.zeros((4, 3)))
+def test_bad_inputs_are_rejected_naming_the_field():
+    with pytest.raises(InvalidInput, match="nothing to plot"):
+        plots.joint_tracking_figure([dataclasses.replace(MOTIONS[0], t=np.zeros(0))])
+    with pytest.raises(InvalidInput, match="ideal_paths"):
+        plots.tcp_path_figure(MOTIONS[:1], [("ideal", np.zeros((4, 2)))])
+    with pytest.raises(InvalidInput, match="linear"):
+        plots.interpolation_comparison_figure({"linear": (T, Q_SET, None, None)})
     with pytest.raises(InvalidInput, match="nominal_period"):
         plots.cycle_histogram_figure(np.full(10, 1e-3), 0.0)

@@ -159,3 +159,51 @@ def test_report_documents_hold_the_numbers_and_embed_the_images(model, tmp_path)
     data = re.findall(r"src='data:image/png;base64,([^']+)'", html)
     assert len(data) == 1 and base64.b64decode(data[0]) == PNG_1x1
     assert "fig.png" not in html                                       # self-contained
+
+
+def test_tcp_tracking_is_the_error_at_the_same_instant_and_the_maximum_of_the_plotted_series(model):
+    # actual lags the set by 200 ms along the same path: every actual TCP lies on the set path, so a
+    # distance-to-the-path metric would say ~0, while the error at the same instant is large
+    from industrial_motion.viz.series import motion_series
+
+    t = 50.0 + 0.001 * np.arange(1500)
+    s = np.linspace(0.0, 1.0, len(t))[:, None]
+    q_set = np.array([-0.6, 0.7, 0.1, 0.0, 0.7, -0.6]) + s * np.array([0.5, -0.2, 0.15, 0.1, 0.2, 0.3])
+    lag = 200
+    q_act = np.vstack([np.repeat(q_set[:1], lag, axis=0), q_set[:-lag]])
+    rec = _record(model, q_set, t, IdealGeometry("none", np.zeros(3), np.zeros(3)))
+    series = motion_series(model, rec, "SUCCESSFUL", t, q_set, t, q_act)
+    m = motion_metrics(model, rec, t, q_set, t, q_act, series=series)
+    p_set, p_act = fk_batch(model, q_set)[:, :3, 3], fk_batch(model, q_act)[:, :3, 3]
+    assert m.tcp_tracking_max == pytest.approx(np.linalg.norm(p_act - p_set, axis=1).max(), rel=1e-9)
+    assert m.tcp_tracking_max > 0.01                                  # m: 200 ms behind, not 0.005 µm
+    assert m.tcp_tracking_max == series.tcp_error.max()
+    np.testing.assert_array_equal(m.following_error_max, np.abs(series.following_error).max(axis=0))
+    np.testing.assert_allclose(m.following_error_max, np.abs(q_act - q_set).max(axis=0), atol=1e-12)
+
+
+def test_peak_jerk_and_the_tolerance_checks_mark_each_number(model, tmp_path):
+    from industrial_motion.viz.report import Tolerances, tolerances_for
+
+    t = 50.0 + 0.001 * np.arange(1000)
+    tau = (t - t[0]) / (t[-1] - t[0])
+    q = np.zeros((1000, 6)) + [0, 0.3, 0.2, 0, 0.5, 0]
+    q[:, 0] = 0.2 * tau ** 3                                           # jerk 6 * 0.2 / T^3 = 1.2 / 0.999^3
+    rec = _record(model, q, t, IdealGeometry("none", np.zeros(3), np.zeros(3)))
+    acc = np.zeros_like(q)
+    acc[:, 0] = 1.2 * tau / (t[-1] - t[0]) ** 2                         # d2q/dt2, rad/s^2 (closed form)
+    rec = MotionRecord(**{**rec.__dict__, "planned_accelerations": acc})
+    m = motion_metrics(model, rec, t, q, t, q + [0.05, 0, 0, 0, 0, 0])
+    assert m.peak_jerk[0] == pytest.approx(1.2 / 0.999 ** 3, rel=0.02)
+    tol = tolerances_for(model, {"path_tolerance": 0.02})
+    np.testing.assert_array_equal(tol.max_jerk, model.limits.max_jerk)
+    checks = tol.checks(m)
+    assert checks["following error"] == (pytest.approx(0.05), 0.02, False)
+    assert checks["peak jerk / limit"][2] is True
+    assert "planned deviation" not in checks                          # a PTP has no ideal path: no check
+    cycles = cycle_report("sim", 0.001, cycle=[0, 1000], periods=np.full(1000, 0.001), deadline_misses=[0, 0],
+                          lost_frames=[0, 0], underrun_count=[0, 0])
+    md = open(write_report(str(tmp_path), [m], cycles, tolerances=tol)[0]).read()
+    assert "FAIL: TCP tracking error" in md and "following error 0.05 rad > 0.02 rad" in md
+    assert "## Tolerances" in md and "## Bus cycle: PASS" in md
+    assert Tolerances().checks(m)["following error"][2] is True       # 0.05 rad < the default 0.1 rad

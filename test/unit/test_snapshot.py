@@ -1,4 +1,4 @@
-"""Tests of the OSMesa snapshot renderer (industrial_motion.viz.snapshot).
+"""Tests of the snapshot scenes and their OSMesa renderer (industrial_motion.viz.snapshot, viz.gl_renderer).
 
 The oracle is independent of the renderer: the test computes the toy arm's forward kinematics
 by hand (a two-joint arm whose link poses are rotations about z and y; for the IRB 120,
@@ -16,9 +16,10 @@ import pytest
 from industrial_motion.errors import InvalidInput, RobotModelError
 from render_oracle import (BACKGROUND, box_points, cylinder_points, pinhole_project, project, robot_points,
                            silhouette_bbox, sphere_points)
-from industrial_motion.viz.snapshot import (Camera, LineStrip, OffscreenRenderer, RenderScene, RenderStyle,
-                                            RobotVisual, SphereList, box_mesh, cylinder_mesh, load_stl, sphere_mesh,
-                                            write_png)
+from industrial_motion.viz.gl_renderer import OffscreenRenderer, write_png
+from industrial_motion.model.robot import load_robot_from_xml
+from industrial_motion.viz.meshes import box_mesh, cylinder_mesh, load_mesh, sphere_mesh
+from industrial_motion.viz.snapshot import Camera, LineStrip, RenderScene, RenderStyle, RobotVisual, SphereList
 
 ORANGE = (1.0, 0.431, 0.0, 1.0)
 GREY = (0.78, 0.78, 0.76, 1.0)
@@ -108,9 +109,27 @@ def renderer():
         yield r
 
 
+def model_of(urdf, joints=("j1", "j2")):
+    """RobotModel of a test URDF (planning group base_link -> tool0, loose limits)."""
+    limits = {j: {"has_velocity_limits": True, "max_velocity": 1.0, "has_acceleration_limits": True,
+                  "max_acceleration": 1.0, "has_jerk_limits": True, "max_jerk": 10.0} for j in joints}
+    config = {"planning_group": {"base_link": "base_link", "tip_link": "tool0"}, "joint_limits": limits,
+              "cartesian_limits": {"max_trans_vel": 1.0, "max_trans_acc": 1.0, "max_trans_dec": -1.0,
+                                   "max_rot_vel": 1.0, "max_trans_jerk": 10.0}, "servo_period": 0.001}
+    return load_robot_from_xml(urdf, config)
+
+
+def mesh_urdf(filename, origin, scale):
+    """One-link URDF whose base_link carries the mesh ``filename``; a revolute joint to tool0 makes it a chain."""
+    return f"""<robot name="m"><link name="base_link"><visual><origin xyz="{origin}"/>
+      <geometry><mesh filename="{filename}" scale="{scale}"/></geometry></visual></link><link name="tool0"/>
+      <joint name="j1" type="revolute"><parent link="base_link"/><child link="tool0"/><axis xyz="0 0 1"/>
+      <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+
+
 @pytest.fixture(scope="module")
 def toy():
-    return RobotVisual(TOY_URDF)
+    return RobotVisual(model_of(TOY_URDF))
 
 
 def render_toy(renderer, toy, q, camera=CAMERA, style=RenderStyle(background=BACKGROUND), **scene):
@@ -185,13 +204,6 @@ def test_robot_is_drawn_in_its_material_colours_with_shading(renderer, toy):
     assert len(np.unique(img[orange][:, 0])) > 10, "flat colour: no lighting"
 
 
-def test_fixed_joints_place_links_on_both_sides_of_the_base(toy):
-    poses = toy.complete_poses(toy_link_poses((0.2, 0.3)))
-    np.testing.assert_allclose(poses["world"], np.eye(4))
-    expected_tool = toy_link_poses((0.2, 0.3))["link2"] @ _trans(0.5, 0, 0)
-    np.testing.assert_allclose(poses["tool0"], expected_tool, atol=1e-12)
-
-
 def test_floor_grid_is_drawn_and_receives_the_robot_shadow(renderer, toy):
     q = (0.3, -0.5)
     shapes = toy.shapes(toy_link_poses(q))
@@ -241,7 +253,7 @@ TETRA = np.array([[[0, 0, 0], [0, 1, 0], [1, 0, 0]], [[0, 0, 0], [1, 0, 0], [0, 
                   [[0, 0, 0], [0, 0, 1], [0, 1, 0]], [[1, 0, 0], [0, 1, 0], [0, 0, 1]]], dtype=float)
 
 
-def test_stl_meshes_load_in_binary_and_ascii_with_outward_normals(tmp_path):
+def test_stl_meshes_load_through_trimesh_in_binary_and_ascii_with_outward_normals(tmp_path):
     binary = tmp_path / "tetra.stl"
     _write_binary_stl(binary, TETRA)
     ascii_path = tmp_path / "tetra_ascii.stl"
@@ -251,7 +263,7 @@ def test_stl_meshes_load_in_binary_and_ascii_with_outward_normals(tmp_path):
         lines += ["endloop", "endfacet"]
     ascii_path.write_text("\n".join(lines + ["endsolid t"]))
     for path in (binary, ascii_path):
-        mesh = load_stl(str(path), scale=(0.5, 0.5, 0.5))
+        mesh = load_mesh(str(path), scale=(0.5, 0.5, 0.5))
         assert mesh.faces.shape == (4, 3)
         np.testing.assert_allclose(mesh.vertices.max(axis=0), [0.5, 0.5, 0.5], atol=1e-7)
         centroid = mesh.vertices.mean(axis=0)
@@ -262,9 +274,8 @@ def test_stl_meshes_load_in_binary_and_ascii_with_outward_normals(tmp_path):
 
 def test_urdf_with_stl_mesh_renders_its_projected_silhouette(renderer, tmp_path):
     _write_binary_stl(tmp_path / "tetra.stl", TETRA)
-    urdf = f"""<robot name="m"><link name="base_link"><visual><origin xyz="0.1 0 0.3"/>
-      <geometry><mesh filename="file://{tmp_path}/tetra.stl" scale="0.4 0.4 0.4"/></geometry></visual></link></robot>"""
-    img = renderer.render(RenderScene(shapes=RobotVisual(urdf).shapes({}), **NO_FLOOR), CAMERA,
+    urdf = mesh_urdf(f"file://{tmp_path}/tetra.stl", "0.1 0 0.3", "0.4 0.4 0.4")
+    img = renderer.render(RenderScene(shapes=RobotVisual(model_of(urdf, ("j1",))).shapes({}), **NO_FLOOR), CAMERA,
                           RenderStyle(background=BACKGROUND))
     s = np.linspace(0, 1, 200)[:, None]
     edges = np.concatenate([a + (b - a) * s for tri in TETRA for a, b in zip(tri, np.roll(tri, 1, 0))])
@@ -304,13 +315,20 @@ def test_invalid_camera_is_rejected_with_the_field_named(kwargs, field):
         Camera(**kwargs)
 
 
-def test_unknown_base_link_and_missing_mesh_package_are_rejected():
-    with pytest.raises(RobotModelError, match="base_link"):
-        RobotVisual(TOY_URDF, base_link="nope")
-    urdf = """<robot name="m"><link name="base_link"><visual><geometry>
-      <mesh filename="package://no_such_pkg_xyz/m.stl"/></geometry></visual></link></robot>"""
+def test_missing_mesh_package_and_unreadable_mesh_are_rejected_naming_them(tmp_path):
     with pytest.raises(RobotModelError, match="no_such_pkg_xyz"):
-        RobotVisual(urdf)
+        RobotVisual(model_of(mesh_urdf("package://no_such_pkg_xyz/m.stl", "0 0 0", "1 1 1"), ("j1",)))
+    bad = tmp_path / "bad.stl"
+    bad.write_bytes(b"not a mesh")
+    with pytest.raises(RobotModelError, match="bad.stl"):
+        load_mesh(str(bad))
+
+
+def test_robot_visual_takes_the_models_parse_one_shape_per_visual(irb120):
+    visual = RobotVisual(irb120)
+    assert len(visual.visuals) == sum(len(v) for v in irb120.visual.values())
+    for v in visual.visuals:
+        assert v.link in irb120.link_names
 
 
 # --- the package's robot (IRB 120 URDF, FK from industrial_motion.model.kinematics) ------------------
@@ -439,9 +457,11 @@ DAE = """<?xml version="1.0" encoding="utf-8"?>
   <library_geometries>
     <geometry id="tetra"><mesh>
       <source id="pos"><float_array id="pos-a" count="12">0 0 0 10 0 0 0 10 0 0 0 10</float_array>
-        <technique_common><accessor source="#pos-a" count="4" stride="3"/></technique_common></source>
+        <technique_common><accessor source="#pos-a" count="4" stride="3">
+          <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/></accessor></technique_common></source>
       <source id="uv"><float_array id="uv-a" count="8">0 0 1 0 0 1 1 1</float_array>
-        <technique_common><accessor source="#uv-a" count="4" stride="2"/></technique_common></source>
+        <technique_common><accessor source="#uv-a" count="4" stride="2">
+          <param name="S" type="float"/><param name="T" type="float"/></accessor></technique_common></source>
       <vertices id="verts"><input semantic="POSITION" source="#pos"/></vertices>
       <triangles count="2"><input semantic="VERTEX" source="#verts" offset="0"/>
         <input semantic="TEXCOORD" source="#uv" offset="1"/>
@@ -460,29 +480,27 @@ DAE = """<?xml version="1.0" encoding="utf-8"?>
 
 
 def test_collada_mesh_is_read_with_node_transforms_units_and_up_axis(tmp_path):
-    from industrial_motion.viz.snapshot import load_dae
-
     z_up = tmp_path / "z.dae"
     z_up.write_text(DAE.format(up="Z_UP"))
-    mesh = load_dae(str(z_up))
+    mesh = load_mesh(str(z_up))
     assert mesh.faces.shape == (2 + 2, 3)      # two triangles + a quad split in two
+    # pycollada reads float32: compare to 1 µm
     # vertices: rotate 90 deg about z, then translate 100 cm along x, in metres
     expected = np.array([[0, 0, 0], [0, 0.1, 0], [-0.1, 0, 0], [0, 0, 0.1]]) + [1.0, 0, 0]
-    got = np.unique(np.round(mesh.vertices, 12), axis=0)
-    np.testing.assert_allclose(got, np.unique(np.round(expected, 12), axis=0), atol=1e-12)
+    got = np.unique(np.round(mesh.vertices, 6) + 0.0, axis=0)
+    np.testing.assert_allclose(got, np.unique(np.round(expected, 6), axis=0), atol=1e-6)
     y_up = tmp_path / "y.dae"
     y_up.write_text(DAE.format(up="Y_UP"))
     # Y_UP: the file's +y becomes +z, its +z becomes -y: (x, y, z) -> (x, -z, y)
-    got = np.unique(np.round(load_dae(str(y_up)).vertices, 12), axis=0)
+    got = np.unique(np.round(load_mesh(str(y_up)).vertices, 6) + 0.0, axis=0)
     expected_y_up = expected[:, [0, 2, 1]] * [1, -1, 1]
-    np.testing.assert_allclose(got, np.unique(np.round(expected_y_up, 12), axis=0), atol=1e-12)
+    np.testing.assert_allclose(got, np.unique(np.round(expected_y_up, 6), axis=0), atol=1e-6)
 
 
 def test_urdf_with_collada_mesh_renders_its_projected_silhouette(renderer, tmp_path):
     (tmp_path / "m.dae").write_text(DAE.format(up="Z_UP"))
-    urdf = f"""<robot name="m"><link name="base_link"><visual><origin xyz="-2.7 0 0.3"/>
-      <geometry><mesh filename="file://{tmp_path}/m.dae" scale="3 3 3"/></geometry></visual></link></robot>"""
-    img = renderer.render(RenderScene(shapes=RobotVisual(urdf).shapes({}), **NO_FLOOR), CAMERA,
+    urdf = mesh_urdf(f"file://{tmp_path}/m.dae", "-2.7 0 0.3", "3 3 3")
+    img = renderer.render(RenderScene(shapes=RobotVisual(model_of(urdf, ("j1",))).shapes({}), **NO_FLOOR), CAMERA,
                           RenderStyle(background=BACKGROUND))
     corners = (np.array([[0, 0, 0], [0, 0.1, 0], [-0.1, 0, 0], [0, 0, 0.1]]) + [1.0, 0, 0]) * 3 + [-2.7, 0, 0.3]
     s = np.linspace(0, 1, 200)[:, None]

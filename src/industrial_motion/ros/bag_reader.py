@@ -189,15 +189,14 @@ def reconstruct_setpoints(chunks: Iterable, joint_names: Optional[Sequence[str]]
             v = np.asarray(msg.velocities, dtype=float).reshape(m, n)[:, idx]
         else:
             v = np.full((m, n), np.nan)
-        kept = []
-        for seg in segments:
-            keep = seg[0] < first
+        # segments stay sorted by cycle (each new one starts where the rule cut the stream), so the rows at
+        # or after `first` are a suffix: drop whole segments from the end, then cut the last one
+        while segments and segments[-1][0][0] >= first:
+            replaced += len(segments.pop()[0])
+        if segments and segments[-1][0][-1] >= first:
+            keep = segments[-1][0] < first
             replaced += int(np.count_nonzero(~keep))
-            if np.all(keep):
-                kept.append(seg)
-            elif np.any(keep):
-                kept.append([a[keep] for a in seg])
-        segments = kept
+            segments[-1] = [a[keep] for a in segments[-1]]
         if m:
             segments.append([first + np.arange(m, dtype=np.int64), p, v,
                              np.full(m, int(msg.trajectory_id), dtype=np.uint64)])

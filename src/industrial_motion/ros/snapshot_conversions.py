@@ -18,8 +18,8 @@ from industrial_motion.errors import InvalidInput
 from industrial_motion.ros import markers
 from industrial_motion.model.rotations import matrix_from_quaternion
 from industrial_motion.ros.markers import line_strip_marker  # noqa: F401  (public name of this module)
-from industrial_motion.viz.snapshot import (OBSTACLE_COLOR, Camera, LineStrip, Shape, SphereList, box_mesh,
-                                            cylinder_mesh, sphere_mesh)
+from industrial_motion.viz.meshes import box_mesh, cylinder_mesh, sphere_mesh
+from industrial_motion.viz.snapshot import OBSTACLE_COLOR, Camera, LineStrip, Shape, SphereList
 
 # visualization_msgs/Marker constants (values of the message definition)
 ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, CUBE_LIST, SPHERE_LIST, POINTS = 0, 1, 2, 3, 4, 5, 6, 7, 8

@@ -39,8 +39,9 @@ from industrial_motion.planning.collision import load_scene_yaml
 from industrial_motion.ros.snapshot_conversions import (MarkerStore, camera_from_request, joint_positions,
                                                         line_strip_marker, obstacle_markers)
 from industrial_motion.srv import Snapshot, SnapshotResponse
-from industrial_motion.viz.snapshot import (EXECUTED_PATH_COLOR, Camera, GroundGrid, LineStrip, OffscreenRenderer,
-                                            RenderScene, RenderStyle, RobotVisual, load_scene_shapes, write_png)
+from industrial_motion.viz.gl_renderer import OffscreenRenderer, write_png
+from industrial_motion.viz.snapshot import (EXECUTED_PATH_COLOR, Camera, GroundGrid, LineStrip, RenderScene,
+                                            RenderStyle, RobotVisual, load_scene_shapes)
 
 DEFAULT_SCENE = os.path.join(PACKAGE_ROOT, "config", "scene.yaml")
 DEFAULT_TRACE_SPACING = 0.001   # m, executed-path points closer than this to the previous one are dropped
@@ -87,7 +88,7 @@ class SnapshotNode:
         if not urdf_path:
             urdf_path, config_path = robot_paths(rospy.get_param("~robot", "irb120"))
         self.model = load_robot(urdf_path, config_path)
-        self.visual = RobotVisual(self.model.urdf_xml, self.model.base_link, urdf_dir=os.path.dirname(urdf_path))
+        self.visual = RobotVisual(self.model)
         scene_path = rospy.get_param("~scene", DEFAULT_SCENE if os.path.exists(DEFAULT_SCENE) else "")
         scene_path = "" if scene_path in ("", "none") else scene_path
         self.scene_shapes = load_scene_shapes(scene_path) if scene_path else []

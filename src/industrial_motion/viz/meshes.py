@@ -1,6 +1,6 @@
-"""Triangle meshes for the snapshot renderer: URDF primitives, STL and COLLADA files, path tubes.
+"""Triangle meshes for the snapshot renderer: URDF primitives, mesh files (through trimesh), path tubes.
 
-Pure numpy (no OpenGL): every mesh is a :class:`TriangleMesh` in its own frame, m, with unit
+Pure numpy and trimesh (no OpenGL): every mesh is a :class:`TriangleMesh` in its own frame, m, with unit
 outward vertex normals and counter-clockwise faces seen from outside (the renderer culls back
 faces of translucent shapes, so the winding matters).
 """
@@ -120,150 +120,49 @@ def sphere_mesh(radius, stacks=SPHERE_STACKS):
     return TriangleMesh(n * radius, n, faces.astype(np.int64))
 
 
-def load_stl(path, scale=(1.0, 1.0, 1.0)):
-    """Read a binary or ASCII STL file into a flat-shaded :class:`TriangleMesh`.
+def load_mesh(path, scale=(1.0, 1.0, 1.0)):
+    """Read a mesh file (STL, COLLADA .dae, OBJ, PLY: whatever trimesh reads) into a flat-shaded :class:`TriangleMesh`.
 
     Parameters
     ----------
     path : str, file name
-    scale : (3,) per-axis scale (URDF ``<mesh scale>``; STL files of ROS robots are usually in m)
+    scale : (3,) per-axis scale (URDF ``<mesh scale>``; meshes of ROS robots are usually in m)
+
+    Notes
+    -----
+    trimesh flattens a file's scene graph (COLLADA node transforms) into one mesh; faces keep the
+    file's winding. A COLLADA file's ``<unit meter>`` and ``<up_axis>`` (which trimesh leaves out)
+    are applied here as rviz applies them: to metres, z up.
     """
-    with open(path, "rb") as f:
-        data = f.read()
-    scale = np.asarray(scale, dtype=float)
-    tri = None
-    if len(data) >= 84:
-        count = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
-        if len(data) == 84 + 50 * count:
-            rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-            tri = np.frombuffer(data, dtype=rec, count=count, offset=84)["v"].astype(float)
-    if tri is None:
-        text = data.decode("ascii", errors="replace")
-        if not text.lstrip().startswith("solid"):
-            raise RobotModelError(f"mesh {path!r}: neither binary STL (size mismatch) nor ASCII STL")
-        coords = [line.split()[1:4] for line in text.splitlines() if line.strip().startswith("vertex")]
-        if not coords or len(coords) % 3:
-            raise RobotModelError(f"mesh {path!r}: ASCII STL with {len(coords)} vertices (not a multiple of 3)")
-        tri = np.array(coords, dtype=float).reshape(-1, 3, 3)
-    tri = tri * scale
-    return _flat_mesh(tri)
-
-
-_COLLADA_NS = "{http://www.collada.org/2005/11/COLLADASchema}"
-
-
-def load_dae(path, scale=(1.0, 1.0, 1.0)):
-    """Read the triangles of a COLLADA (.dae) file into a flat-shaded :class:`TriangleMesh`.
-
-    Supported: ``<triangles>``, ``<polylist>`` and ``<polygons>`` (fan-triangulated) of every
-    ``<geometry>`` instanced in the visual scene, placed by the node transforms (``<matrix>``,
-    ``<translate>``, ``<rotate>``, ``<scale>``, nested nodes), ``<unit meter>`` and ``<up_axis>``
-    (Y_UP and X_UP are turned to Z_UP, as assimp does for rviz). Geometries that no node
-    instances are drawn untransformed. Materials and textures are not read (the URDF colour is used).
-
-    Parameters
-    ----------
-    path : str, file name
-    scale : (3,) per-axis scale (URDF ``<mesh scale>``)
-    """
-    import xml.etree.ElementTree as ET
+    import trimesh
 
     try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise RobotModelError(f"mesh {path!r}: cannot read COLLADA file: {exc}") from exc
-    ns = _COLLADA_NS if root.tag.startswith(_COLLADA_NS) else ""
-
-    def floats(el):
-        return np.array(el.text.split(), dtype=float) if el is not None and el.text else np.zeros(0)
-
-    geometries = {}
-    for geom in root.iter(f"{ns}geometry"):
-        mesh = geom.find(f"{ns}mesh")
-        if mesh is None:
-            continue
-        sources = {}
-        for src in mesh.findall(f"{ns}source"):
-            values, accessor = floats(src.find(f"{ns}float_array")), src.find(f".//{ns}accessor")
-            stride = int(accessor.get("stride", "1")) if accessor is not None else 3
-            if stride == 3 and len(values) % 3 == 0:  # positions and normals; texture coordinates skipped
-                sources[src.get("id")] = values.reshape(-1, 3)
-        vertices = {}
-        for v in mesh.findall(f"{ns}vertices"):
-            for inp in v.findall(f"{ns}input"):
-                if inp.get("semantic") == "POSITION":
-                    vertices[v.get("id")] = sources[inp.get("source").lstrip("#")]
-        tris = []
-        for prim in list(mesh.findall(f"{ns}triangles")) + list(mesh.findall(f"{ns}polylist")) + \
-                list(mesh.findall(f"{ns}polygons")):
-            inputs = prim.findall(f"{ns}input")
-            stride = 1 + max(int(i.get("offset", 0)) for i in inputs)
-            pos_input = next(i for i in inputs if i.get("semantic") == "VERTEX")
-            positions = vertices[pos_input.get("source").lstrip("#")]
-            offset = int(pos_input.get("offset", 0))
-            if prim.tag.endswith("polygons"):
-                polygons = [floats(p_el).astype(int).reshape(-1, stride)[:, offset] for p_el in prim.findall(f"{ns}p")]
-            else:
-                idx = floats(prim.find(f"{ns}p")).astype(int).reshape(-1, stride)[:, offset]
-                counts = (floats(prim.find(f"{ns}vcount")).astype(int) if prim.tag.endswith("polylist")
-                          else np.full(len(idx) // 3, 3))
-                polygons = np.split(idx, np.cumsum(counts)[:-1])
-            for poly in polygons:
-                for k in range(1, len(poly) - 1):  # fan triangulation
-                    tris.append(positions[[poly[0], poly[k], poly[k + 1]]])
-        geometries[geom.get("id")] = np.array(tris).reshape(-1, 3, 3)
-
-    def node_matrix(node):
-        m = np.eye(4)
-        for child in node:
-            tag = child.tag[len(ns):]
-            v = floats(child)
-            t = np.eye(4)
-            if tag == "matrix":
-                t = v.reshape(4, 4)
-            elif tag == "translate":
-                t[:3, 3] = v
-            elif tag == "scale":
-                t = np.diag(np.append(v, 1.0))
-            elif tag == "rotate":
-                axis, angle = v[:3] / np.linalg.norm(v[:3]), np.deg2rad(v[3])
-                k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-                t[:3, :3] = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-            else:
-                continue
-            m = m @ t
-        return m
-
-    placed = []
-    used = set()
-
-    def walk(node, parent):
-        m = parent @ node_matrix(node)
-        for inst in node.findall(f"{ns}instance_geometry"):
-            gid = inst.get("url", "").lstrip("#")
-            if gid in geometries and len(geometries[gid]):
-                placed.append(geometries[gid] @ m[:3, :3].T + m[:3, 3])
-                used.add(gid)
-        for child in node.findall(f"{ns}node"):
-            walk(child, m)
-
-    for scene in root.iter(f"{ns}visual_scene"):
-        for node in scene.findall(f"{ns}node"):
-            walk(node, np.eye(4))
-    placed += [g for gid, g in geometries.items() if gid not in used and len(g)]
-    if not placed:
-        raise RobotModelError(f"mesh {path!r}: no triangles in the COLLADA file")
-    tri = np.concatenate(placed)
-    asset = root.find(f"{ns}asset")
-    unit = asset.find(f"{ns}unit") if asset is not None else None
-    up = asset.find(f"{ns}up_axis") if asset is not None else None
-    tri = tri * float(unit.get("meter", 1.0)) if unit is not None else tri
-    up_axis = (up.text or "Z_UP").strip() if up is not None else "Z_UP"
-    if up_axis == "Y_UP":    # y up -> z up: (x, y, z) -> (x, -z, y)
-        tri = tri @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=float).T
-    elif up_axis == "X_UP":  # x up -> z up, -90 deg about y: (x, y, z) -> (-z, y, x)
-        tri = tri @ np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], dtype=float).T
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises ValueError, KeyError, xml errors ... for bad files
+        raise RobotModelError(f"mesh {path!r} cannot be read: {exc}") from exc
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise RobotModelError(f"mesh {path!r} holds no triangles")
+    tri = np.asarray(loaded.vertices, dtype=float)[np.asarray(loaded.faces)]
+    if path.lower().endswith(".dae"):
+        tri = _collada_to_z_up_metres(path, tri)
     return _flat_mesh(tri * np.asarray(scale, dtype=float))
+
+
+#: COLLADA up axis -> rotation taking it onto +z (Y_UP: (x, y, z) -> (x, -z, y); X_UP: -90 deg about y)
+_UP_AXIS_TO_Z = {"Z_UP": np.eye(3), "Y_UP": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
+                 "X_UP": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])}
+
+
+def _collada_to_z_up_metres(path, tri):
+    import collada
+
+    try:
+        asset = collada.Collada(path, ignore=[collada.common.DaeUnsupportedError,
+                                              collada.common.DaeBrokenRefError]).assetInfo
+    except Exception as exc:  # pycollada raises its DaeError tree and xml errors
+        raise RobotModelError(f"mesh {path!r}: COLLADA asset cannot be read: {exc}") from exc
+    rotation = _UP_AXIS_TO_Z.get(str(asset.upaxis or "Z_UP"), np.eye(3))
+    return (tri * float(asset.unitmeter or 1.0)) @ rotation.T
 
 
 def _flat_mesh(tri):

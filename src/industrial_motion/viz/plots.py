@@ -1,19 +1,21 @@
 """Result plots of a motion experiment (matplotlib, Agg canvas, PNG files).
 
 Each plot has a ``*_figure`` function that builds a :class:`matplotlib.figure.Figure` from numpy
-arrays (so tests can read back what was drawn) and a ``plot_*`` function that writes it to a
+arrays or :class:`industrial_motion.viz.series.MotionSeries` (so tests can read back what was drawn) and a ``plot_*`` function that writes it to a
 PNG file (``dpi`` keyword, default DPI) and returns the file name. Figures are made with the
 object-oriented API on an Agg canvas, never through pyplot's global state, so this works headless
 and from any thread.
 
 Inputs are SI (rad, m, s); the plots show degrees, millimetres and microseconds where those read
-better, and say so on the axes.
+better, and say so on the axes. Time axes show the motions side by side, each in its own time,
+without the idle time between them (:func:`motion_offsets`). Every figure names its tolerance and
+marks PASS or FAIL in its title.
 
 - :func:`plot_joint_tracking`: joint angles, set vs. actual (paper Fig. 8a).
 - :func:`plot_tcp_path`: TCP path, set vs. actual in 3D with the ideal line / arc (paper Fig. 8b).
 - :func:`plot_interpolation_comparison`: velocity, acceleration and jerk of several interpolations
   of the same waypoints (quintic vs. cubic vs. linear: the paper's smoothness claim, §III).
-- :func:`plot_tracking_error`: joint following error (and TCP deviation) over time.
+- :func:`plot_tracking_error`: joint following error and TCP tracking error over time.
 - :func:`plot_cycle_histogram`: bus cycle period histogram with its statistics.
 """
 from __future__ import annotations
@@ -73,18 +75,8 @@ def _joint_labels(joint_names, n):
     return list(joint_names)
 
 
-PHASE_COLORS = ("#e7f5ff", "#fff4e6", "#ebfbee", "#f3f0ff", "#fff0f6")  # light fills of the motion phases
-
-
-def _shade_phases(ax, phases, label=False):
-    """Shade the time spans of ``phases`` ((name, t0, t1) s) on ``ax``; name them at the top if ``label``."""
-    for k, (name, t0, t1) in enumerate(phases or ()):
-        if not (np.isfinite(t0) and np.isfinite(t1) and t1 >= t0):
-            raise InvalidInput(f"phase {name!r} has t0={t0} s, t1={t1} s: need finite t0 <= t1")
-        ax.axvspan(t0, t1, color=PHASE_COLORS[k % len(PHASE_COLORS)], zorder=0, lw=0)
-        if label:
-            ax.text(0.5 * (t0 + t1), 1.0, name, transform=ax.get_xaxis_transform(), ha="center", va="bottom",
-                    fontsize=7, color="#495057")
+FAIL_COLOR = "#c92a2a"
+GAP_FRACTION = 0.03            # width of the removed idle time between two motions, fraction of the total
 
 
 def _grid_shape(n):
@@ -92,209 +84,278 @@ def _grid_shape(n):
     return int(np.ceil(n / cols)), cols
 
 
+def _mark(passed):
+    return "PASS" if passed else "FAIL"
+
+
+def motion_offsets(motions):
+    """x offset (s) of each motion on a time axis that leaves out the idle time between motions.
+
+    Motion k is drawn at ``offset[k] + t`` (t from its own start); consecutive motions are separated by
+    a gap of GAP_FRACTION of the summed durations (the removed idle time, hatched on the axes)."""
+    durations = np.array([max(m.duration, 1e-3) for m in motions])
+    gap = GAP_FRACTION * max(durations.sum(), 1e-3)
+    return np.concatenate([[0.0], np.cumsum(durations + gap)[:-1]]), gap
+
+
+def _nice_step(span, ticks):
+    raw = span / max(ticks, 1)
+    mag = 10.0 ** np.floor(np.log10(raw))
+    return mag * min((1, 2, 2.5, 5, 10), key=lambda f: abs(f * mag - raw))
+
+
+def _motion_axis(ax, motions, offsets, gap, label=True, tick_axis=True):
+    """Ticks in each motion's own time, hatched gaps, and (``label``) numbered motion names at the top,
+    staggered in two rows where a name is wider than its motion, red with FAILED for a failed one."""
+    total = offsets[-1] + max(motions[-1].duration, 1e-3)
+    step = _nice_step(total, 10)
+    ticks, names = [], []
+    for m, off in zip(motions, offsets):
+        local = np.arange(0.0, max(m.duration, 1e-3) - 0.3 * step, step)
+        ticks += list(off + local)
+        names += [f"{x:g}" for x in local]
+        ax.axvspan(off + m.duration, off + m.duration + gap, facecolor="#f1f3f5", hatch="///", edgecolor="#ced4da",
+                   lw=0, zorder=0)
+    if tick_axis:
+        ax.set_xticks(ticks)
+        ax.set_xticklabels(names, fontsize=7)
+    ax.set_xlim(-0.5 * gap, total + 0.5 * gap)
+    if not label:
+        return
+    row = 0
+    for k, (m, off) in enumerate(zip(motions, offsets)):
+        text = f"{k + 1}. {m.name}" + ("" if m.succeeded else f" ({m.result})")
+        wide = len(text) * 0.0065 * total > m.duration   # about 0.65 % of the axis per character at 7 pt
+        row = (row + 1) % 2 if wide else 0
+        ax.text(off + 0.5 * m.duration, 1.01 + 0.07 * row, text, transform=ax.get_xaxis_transform(), ha="center",
+                va="bottom", fontsize=7, color="#495057" if m.succeeded else FAIL_COLOR,
+                fontweight="normal" if m.succeeded else "bold")
+
+
+def _motion_xlabel(ax):
+    ax.set_xlabel("time within each motion [s] (idle time between motions left out, hatched)", fontsize=8)
+
+
+def _check_motions(motions):
+    motions = [m for m in motions if m.has_samples]
+    if not motions:
+        raise InvalidInput("motions has no motion with setpoints and joint_states in its window: nothing to plot")
+    return motions
+
+
 # --- Fig. 8a ------------------------------------------------------------------------------------
-def joint_tracking_figure(t_set, q_set, t_actual, q_actual, joint_names=None,
-                          title="Joint angles: set vs. actual", phases=None):
-    """Joint angles, set vs. actual, one panel per joint (paper Fig. 8a).
+def joint_tracking_figure(motions, joint_names=None, tolerance=None, title="Joint angles: set vs. actual"):
+    """Joint angles, set vs. actual, one panel per joint, the motions side by side (paper Fig. 8a).
 
     Parameters
     ----------
-    t_set : (M,) s; q_set : (M, n) rad, commanded setpoints
-    t_actual : (K,) s; q_actual : (K, n) rad, measured joint positions
+    motions : sequence of viz.series.MotionSeries (those without samples are left out)
     joint_names : n names, or None
-    phases : sequence of (name, t0 s, t1 s), e.g. the demo's motions, shaded in the background
+    tolerance : rad, the following-error bound named in the title with its pass/fail mark, or None
 
     Returns
     -------
-    matplotlib.figure.Figure; panel ``i`` holds lines "set" and "actual" in degrees
+    Figure; panel ``i`` holds, per motion, a "set" line (q_set, degrees) then an "actual" line
+    (q_actual, degrees), drawn at the motion's offset (:func:`motion_offsets`).
     """
-    t_set, t_act = _array("t_set", t_set, 1), _array("t_actual", t_actual, 1)
-    q_set = _array("q_set", q_set, 2)
-    q_act = _array("q_actual", q_actual, 2, q_set.shape[1])
-    _same_length("t_set", t_set, "q_set", q_set)
-    _same_length("t_actual", t_act, "q_actual", q_act)
-    n = q_set.shape[1]
+    motions = _check_motions(motions)
+    n = motions[0].q_set.shape[1]
     labels = _joint_labels(joint_names, n)
+    offsets, gap = motion_offsets(motions)
     rows, cols = _grid_shape(n)
-    fig = _figure(4.2 * cols, 2.6 * rows + 0.6)
-    axes = fig.subplots(rows, cols, sharex=True, squeeze=False).ravel()
+    fig = _figure(4.6 * cols, 2.7 * rows + 1.2)
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for i in range(n):
         ax = axes[i]
-        ax.plot(t_set, q_set[:, i] * RAD_TO_DEG, color=SET_COLOR, lw=1.8, label="set")
-        ax.plot(t_act, q_act[:, i] * RAD_TO_DEG, color=ACTUAL_COLOR, lw=1.1, ls="--", label="actual")
-        _shade_phases(ax, phases, label=i < cols)
-        ax.set_title(labels[i], fontsize=10, pad=12 if phases else 6)
+        for k, (m, off) in enumerate(zip(motions, offsets)):
+            ax.plot(off + m.t_set, m.q_set[:, i] * RAD_TO_DEG, color=SET_COLOR, lw=1.8, label="set" if k == 0 else None)
+            ax.plot(off + m.t, m.q_actual[:, i] * RAD_TO_DEG, color=ACTUAL_COLOR, lw=1.1, ls="--",
+                    label="actual (joint_states)" if k == 0 else None)
+        _motion_axis(ax, motions, offsets, gap, label=i < cols)
+        ax.set_title(labels[i], fontsize=10, pad=26)
         ax.set_ylabel("angle [deg]")
         ax.grid(True, alpha=0.35)
     for ax in axes[n:]:
         ax.set_visible(False)
     for ax in axes[(rows - 1) * cols:n]:
-        ax.set_xlabel("time [s]")
-    axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
+        _motion_xlabel(ax)
+    if tolerance is not None:
+        err = max(float(np.max(np.abs(m.following_error))) for m in motions)
+        title += (f" — max following error {np.rad2deg(err):.3f}°, tolerance {np.rad2deg(tolerance):.2f}°: "
+                  f"{_mark(err <= tolerance)}")
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     return fig
 
 
-def plot_joint_tracking(t_set, q_set, t_actual, q_actual, filename, joint_names=None,
-                        title="Joint angles: set vs. actual", phases=None, dpi=DPI):
+def plot_joint_tracking(motions, filename, joint_names=None, tolerance=None, title="Joint angles: set vs. actual",
+                        dpi=DPI):
     """Write :func:`joint_tracking_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(joint_tracking_figure(t_set, q_set, t_actual, q_actual, joint_names, title, phases), filename, dpi)
+    return _save(joint_tracking_figure(motions, joint_names, tolerance, title), filename, dpi)
 
 
 # --- Fig. 8b ------------------------------------------------------------------------------------
-def tcp_path_figure(p_set, p_actual, ideal_paths=None, title="TCP path: set vs. actual", t_set=None,
-                    t_actual=None):
-    """TCP position in 3D, set vs. actual, with the ideal geometric paths (paper Fig. 8b).
+def tcp_path_figure(motions, ideal_paths, planned_tolerance=None, executed_tolerance=None,
+                    title="TCP path: set vs. actual"):
+    """TCP path in 3D (ideal, set, actual) and, magnified, each point's distance from the ideal path (paper Fig. 8b).
 
     Parameters
     ----------
-    p_set : (M, 3) m, TCP positions of the setpoints (FK of the commanded joints)
-    p_actual : (K, 3) m, TCP positions of the measured joints
-    ideal_paths : mapping label -> (P, 3) m, e.g. {"ideal line": ..., "ideal arc": ...}
-    t_set : (M,) s, t_actual : (K,) s, optional sample times for the deviation plot's x axis
-        (sample index when None)
+    motions : MotionSeries of the LIN / CIRC motions (set_deviation / actual_deviation are drawn)
+    ideal_paths : sequence of (label, (P, 3) m) polylines of the ideal line / arc, one per motion
+    planned_tolerance, executed_tolerance : m, bounds for the set and the actual deviation (title, dashed lines)
 
     Returns
     -------
-    Figure with a 3D axes (lines "set", "actual", then one per ideal path, in mm) and, when ideal
-    paths are given, a second axes with the distance of set and actual to the nearest point of
-    the ideal polylines (mm) over time (or sample index).
+    Figure: axes 0 (3D, mm): per motion the ideal polyline (wide, light), "set" and "actual"; axes 1:
+    per motion set_deviation then actual_deviation in µm over the motions' time axis.
     """
-    p_set = _array("p_set", p_set, 2, 3)
-    p_act = _array("p_actual", p_actual, 2, 3)
-    ideal = {k: _array(f"ideal_paths[{k!r}]", v, 2, 3) for k, v in (ideal_paths or {}).items()}
-    times = {}
-    for name, tt, pts in (("t_set", t_set, p_set), ("t_actual", t_actual, p_act)):
-        if tt is not None:
-            times[name] = _array(name, tt, 1)
-            _same_length(name, times[name], "p_set" if name == "t_set" else "p_actual", pts)
-    fig = _figure(12.0 if ideal else 7.0, 6.0)
-    if ideal:
-        gs = fig.add_gridspec(1, 2, width_ratios=(1.35, 1.0), left=0.02, right=0.97, bottom=0.1, top=0.88,
-                              wspace=0.22)
-        ax = fig.add_subplot(gs[0], projection="3d")
-        ax_dev = fig.add_subplot(gs[1])
-    else:
-        ax = fig.add_subplot(1, 1, 1, projection="3d")
-    s, a = p_set * M_TO_MM, p_act * M_TO_MM
-    ax.plot(s[:, 0], s[:, 1], s[:, 2], color=SET_COLOR, lw=2.0, label="set")
-    ax.plot(a[:, 0], a[:, 1], a[:, 2], color=ACTUAL_COLOR, lw=1.2, ls="--", label="actual")
-    for k, (label, pts) in enumerate(ideal.items()):
+    motions = _check_motions(motions)
+    ideal = [(label, _array(f"ideal_paths[{label!r}]", pts, 2, 3)) for label, pts in ideal_paths]
+    fig = _figure(13.0, 6.2)
+    gs = fig.add_gridspec(1, 2, width_ratios=(1.1, 1.0), left=0.02, right=0.98, bottom=0.2, top=0.86, wspace=0.18)
+    ax = fig.add_subplot(gs[0], projection="3d")
+    ax_dev = fig.add_subplot(gs[1])
+    for label, pts in ideal:
         pm = pts * M_TO_MM
-        ax.plot(pm[:, 0], pm[:, 1], pm[:, 2], color=IDEAL_COLOR, lw=0.9, ls=(0, (1, 2 + k)), label=label)
-    everything = np.concatenate([s, a] + [v * M_TO_MM for v in ideal.values()])
+        ax.plot(pm[:, 0], pm[:, 1], pm[:, 2], color=IDEAL_COLOR, lw=6.0, alpha=0.22, label=label)
+    for k, m in enumerate(motions):
+        s, a = m.p_set * M_TO_MM, m.p_actual * M_TO_MM
+        ax.plot(s[:, 0], s[:, 1], s[:, 2], color=SET_COLOR, lw=1.4, label="set (FK of the setpoints)" if k == 0 else None)
+        ax.plot(a[:, 0], a[:, 1], a[:, 2], color=ACTUAL_COLOR, lw=1.0, ls="--",
+                label="actual (FK of joint_states)" if k == 0 else None)
+    everything = np.concatenate([m.p_set for m in motions] + [m.p_actual for m in motions] +
+                                [p for _, p in ideal]) * M_TO_MM
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     centre, half = 0.5 * (lo + hi), max(0.5 * np.max(hi - lo), 1.0)
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(centre[2] - half, centre[2] + half)
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - half, c + half)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("z [mm]")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("TCP position (base frame)", fontsize=10)
-    if ideal:
-        reference = np.concatenate(list(ideal.values()))
-        for label, pts, color, tt in (("set", p_set, SET_COLOR, times.get("t_set")),
-                                      ("actual", p_act, ACTUAL_COLOR, times.get("t_actual"))):
-            dev = distance_to_polyline(pts, reference) * M_TO_MM
-            x = np.arange(len(dev)) if tt is None else tt
-            ax_dev.plot(x, dev, color=color, lw=1.2, label=f"{label} (max {dev.max():.3f} mm)")
-        ax_dev.set_xlabel("sample" if not times else "time [s]")
-        ax_dev.set_ylabel("distance to ideal path [mm]")
-        ax_dev.set_title("Deviation from the ideal path", fontsize=10)
-        ax_dev.grid(True, alpha=0.35)
-        ax_dev.legend(loc="best", fontsize=8)
+    ax.set_title("TCP position (base frame); the ideal path is the wide grey line", fontsize=9)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.02), fontsize=8, ncol=2, frameon=False)
+    offsets, gap = motion_offsets(motions)
+    worst_set = worst_act = 0.0
+    for k, (m, off) in enumerate(zip(motions, offsets)):
+        ds, da = m.set_deviation * 1e6, m.actual_deviation * 1e6
+        worst_set, worst_act = max(worst_set, float(np.max(ds))), max(worst_act, float(np.max(da)))
+        ax_dev.plot(off + m.t_set, ds, color=SET_COLOR, lw=1.2, label="set" if k == 0 else None)
+        ax_dev.plot(off + m.t, da, color=ACTUAL_COLOR, lw=1.0, label="actual" if k == 0 else None)
+    marks = []
+    for name, worst, tol, color in (("set", worst_set, planned_tolerance, SET_COLOR),
+                                    ("actual", worst_act, executed_tolerance, ACTUAL_COLOR)):
+        if tol is not None:
+            marks.append(f"{name} max {worst:.1f} µm ≤ {tol * 1e6:g} µm: {_mark(worst <= tol * 1e6)}")
+            if tol * 1e6 <= 2.0 * max(worst_set, worst_act):   # draw a bound only where it is in view
+                ax_dev.axhline(tol * 1e6, color=color, lw=0.9, ls=":", label=f"{name} tolerance {tol * 1e6:g} µm")
+    _motion_axis(ax_dev, motions, offsets, gap)
+    _motion_xlabel(ax_dev)
+    ax_dev.set_ylabel("distance from the ideal line / arc [µm]")
+    ax_dev.set_title("Deviation from the ideal path, magnified" + ("\n" + "; ".join(marks) if marks else ""),
+                     fontsize=9, pad=22)
+    ax_dev.grid(True, alpha=0.35)
+    ax_dev.legend(loc="upper left", bbox_to_anchor=(0.0, -0.13), fontsize=8, ncol=4, frameon=False)
     fig.suptitle(title)
-    if not ideal:
-        fig.tight_layout()
     return fig
 
 
-def distance_to_polyline(points, polyline):
-    """Distance of each point to the nearest segment of a polyline.
-
-    Parameters
-    ----------
-    points : (N, 3) m
-    polyline : (P, 3) m, P >= 1 (a single point is a degenerate polyline)
-
-    Returns
-    -------
-    (N,) m
-    """
-    p = np.asarray(points, dtype=float)
-    q = np.asarray(polyline, dtype=float)
-    if len(q) == 1:
-        return np.linalg.norm(p - q[0], axis=1)
-    a, b = q[:-1], q[1:]
-    ab = b - a
-    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    out = np.empty(len(p))
-    chunk = max(1, 2_000_000 // max(len(a), 1))
-    for start in range(0, len(p), chunk):  # bounded memory: (chunk, P-1) distances at a time
-        pp = p[start:start + chunk, None, :]
-        s = np.clip(np.einsum("nij,ij->ni", pp - a, ab) / denom, 0.0, 1.0)
-        d = np.linalg.norm(pp - (a + s[..., None] * ab), axis=2)
-        out[start:start + chunk] = d.min(axis=1)
-    return out
-
-
-def plot_tcp_path(p_set, p_actual, filename, ideal_paths=None, title="TCP path: set vs. actual", t_set=None,
-                  t_actual=None, dpi=DPI):
+def plot_tcp_path(motions, filename, ideal_paths, planned_tolerance=None, executed_tolerance=None,
+                  title="TCP path: set vs. actual", dpi=DPI):
     """Write :func:`tcp_path_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(tcp_path_figure(p_set, p_actual, ideal_paths, title, t_set, t_actual), filename, dpi)
+    return _save(tcp_path_figure(motions, ideal_paths, planned_tolerance, executed_tolerance, title), filename, dpi)
 
 
 # --- smoothness comparison -----------------------------------------------------------------------
 def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=None, joints=None,
-                                    title="Interpolation of the same waypoints"):
+                                    title="Interpolation of the same waypoints", impulses=None, max_jerk=None):
     """Velocity, acceleration and jerk per joint for several interpolations of the same waypoints.
 
     Parameters
     ----------
     methods : mapping label -> (t (M,) s, velocities (M, n) rad/s, accelerations (M, n) rad/s^2,
-        jerks (M, n) rad/s^3), e.g. {"quintic": ..., "cubic": ..., "linear": ...}
+        jerks (M, n) rad/s^3), e.g. {"quintic": ..., "cubic": ..., "linear": ...}; accelerations and jerks
+        may be None for a method whose are impulses (see ``impulses``)
     joint_names : n names or None
     waypoint_times : (K,) s, drawn as light vertical lines (where the knots are)
     joints : indices of the joints to show (default all)
+    impulses : mapping label -> (times (K,) s, velocity jumps (K, n) rad/s): a method whose velocity
+        jumps at the knots has an acceleration of Dirac impulses (area = the jump) and a jerk of their
+        derivatives; they are drawn as arrows (not to scale) instead of a line at 0
+    max_jerk : (n,) rad/s^3, drawn as dashed limits in the jerk row; the legend marks each method PASS/FAIL
 
     Returns
     -------
-    Figure with a 3 x len(joints) grid: rows velocity, acceleration, jerk; one line per method.
-    The legend gives each method's peak |jerk| over the shown joints.
+    Figure with a 3 x len(joints) grid: rows velocity, acceleration, jerk; one line per method (no
+    acceleration / jerk line for the impulse methods). The legend gives each method's peak |jerk|.
     """
     if not methods:
         raise InvalidInput("methods is empty: need at least one interpolation to plot")
+    impulses = dict(impulses or {})
     data = {}
     n = None
     for label, (t, v, a, j) in methods.items():
         t = _array(f"methods[{label!r}] t", t, 1)
         v = _array(f"methods[{label!r}] velocities", v, 2, n)
         n = v.shape[1]
-        a = _array(f"methods[{label!r}] accelerations", a, 2, n)
-        j = _array(f"methods[{label!r}] jerks", j, 2, n)
+        a = None if a is None else _array(f"methods[{label!r}] accelerations", a, 2, n)
+        j = None if j is None else _array(f"methods[{label!r}] jerks", j, 2, n)
         for name, x in (("velocities", v), ("accelerations", a), ("jerks", j)):
-            _same_length(f"methods[{label!r}] t", t, f"methods[{label!r}] {name}", x)
+            if x is not None:
+                _same_length(f"methods[{label!r}] t", t, f"methods[{label!r}] {name}", x)
+        if (a is None or j is None) and label not in impulses:
+            raise InvalidInput(f"methods[{label!r}] has no accelerations / jerks and no impulses entry")
         data[label] = (t, v, a, j)
     labels = _joint_labels(joint_names, n)
     joints = list(range(n)) if joints is None else [int(i) for i in joints]
     for i in joints:
         if not 0 <= i < n:
             raise InvalidInput(f"joints index {i} outside [0, {n})")
-    fig = _figure(3.2 * len(joints) + 0.8, 7.6)
+    fig = _figure(3.4 * len(joints) + 0.8, 8.2)
     axes = fig.subplots(3, len(joints), sharex=True, squeeze=False)
     quantities = (("velocity", "rad/s"), ("acceleration", "rad/s²"), ("jerk", "rad/s³"))
+    limit = None if max_jerk is None else np.asarray(max_jerk, float)
     for m, (label, (t, v, a, j)) in enumerate(data.items()):
         color = METHOD_COLORS[m % len(METHOD_COLORS)]
-        peak = np.max(np.abs(j[:, joints]))
+        if label in impulses:
+            text = f"{label}: acceleration and jerk are impulses at the knots (arrows, not to scale)"
+        else:
+            peak = np.abs(j[:, joints]).max(axis=0)
+            text = f"{label} (peak |jerk| {peak.max():.3g} rad/s³"
+            if limit is not None:
+                text += f", limit {limit[joints].min():.0f}: {_mark(bool(np.all(peak <= limit[joints])))}"
+            text += ")"
         for row, series in enumerate((v, a, j)):
             for col, i in enumerate(joints):
                 ax = axes[row, col]
-                ax.plot(t, series[:, i], color=color, lw=1.3 if m == 0 else 1.0,
-                        label=f"{label} (peak |jerk| {peak:.3g} rad/s³)" if (row, col) == (0, 0) else None)
+                if series is not None:
+                    ax.plot(t, series[:, i], color=color, lw=1.3 if m == 0 else 1.0,
+                            label=text if (row, col) == (0, 0) else None)
     for col, i in enumerate(joints):
+        for row in (1, 2):   # impulses after the lines, so they reach the top of the lines' scale
+            ax = axes[row, col]
+            lo, hi = ax.get_ylim()
+            for m, label in enumerate(data):
+                if label not in impulses:
+                    continue
+                tk, dv = (np.asarray(x, float) for x in impulses[label])
+                color = METHOD_COLORS[m % len(METHOD_COLORS)]
+                size = np.sign(dv[:, i]) * 0.85 * (hi if row == 1 else 0.5 * hi)
+                for tt, h in zip(tk, size):
+                    if h == 0:
+                        continue
+                    ends = [(tt, h)] if row == 1 else [(tt - 0.004, h), (tt + 0.004, -h)]
+                    for x, y in ends:
+                        ax.annotate("", xy=(x, y), xytext=(x, 0.0),
+                                    arrowprops=dict(arrowstyle="-|>", color=color, lw=0.9, mutation_scale=7))
+            ax.set_ylim(lo, hi)
+            if row == 2 and limit is not None:
+                for sign in (1, -1):
+                    ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
+                               label=f"jerk limit ±{limit[i]:.0f} rad/s³" if sign == 1 else None)
+                ax.set_ylim(min(lo, -1.15 * limit[i]), max(hi, 1.15 * limit[i]))
         axes[0, col].set_title(labels[i], fontsize=10)
         axes[2, col].set_xlabel("time [s]")
         for row in range(3):
@@ -306,67 +367,70 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
     for row, (name, unit) in enumerate(quantities):
         axes[row, 0].set_ylabel(f"{name} [{unit}]")
     handles, names = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="lower center", ncol=len(names), fontsize=8, frameon=False)
+    h2, n2 = axes[2, 0].get_legend_handles_labels()
+    fig.legend(handles + h2, names + n2, loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.tight_layout(rect=(0, 0.08 + 0.018 * ((len(names) + len(n2) + 1) // 2), 1, 1))
     return fig
 
 
 def plot_interpolation_comparison(methods, filename, joint_names=None, waypoint_times=None, joints=None,
-                                  title="Interpolation of the same waypoints", dpi=DPI):
+                                  title="Interpolation of the same waypoints", impulses=None, max_jerk=None, dpi=DPI):
     """Write :func:`interpolation_comparison_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(interpolation_comparison_figure(methods, joint_names, waypoint_times, joints, title), filename, dpi)
+    return _save(interpolation_comparison_figure(methods, joint_names, waypoint_times, joints, title, impulses,
+                                                 max_jerk), filename, dpi)
 
 
 # --- tracking error --------------------------------------------------------------------------------
-def tracking_error_figure(t, joint_error, joint_names=None, tcp_error=None, title="Tracking error", phases=None):
-    """Following error per joint over time, and optionally the TCP position error.
+def tracking_error_figure(motions, joint_names=None, following_tolerance=None, tcp_tolerance=None,
+                          title="Tracking error (actual − set)"):
+    """Following error per joint and the TCP tracking error over the motions' time axis.
 
     Parameters
     ----------
-    t : (M,) s
-    joint_error : (M, n) rad, actual - set
-    tcp_error : (M,) m or None, |p_actual - p_set|
-    phases : sequence of (name, t0 s, t1 s), shaded in the background
+    motions : sequence of MotionSeries (following_error (K, n) rad, tcp_error (K,) m are drawn)
+    following_tolerance : rad, tcp_tolerance : m — bounds in the panel titles with their pass/fail marks
 
     Returns
     -------
-    Figure: axes 0 joint errors in mdeg (one line per joint), axes 1 (if tcp_error) TCP error in mm
+    Figure: axes 0, per motion one line per joint (mdeg); axes 1, per motion the TCP error (mm).
     """
-    t = _array("t", t, 1)
-    e = _array("joint_error", joint_error, 2)
-    _same_length("t", t, "joint_error", e)
-    labels = _joint_labels(joint_names, e.shape[1])
-    panels = 2 if tcp_error is not None else 1
-    fig = _figure(9.0, 3.0 * panels + 0.6)
-    axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
-    for i, label in enumerate(labels):
-        ax = axes[0]
-        err = e[:, i] * RAD_TO_DEG * 1e3
-        ax.plot(t, err, lw=1.0, color=METHOD_COLORS[i % len(METHOD_COLORS)] if i < len(METHOD_COLORS) else None,
-                label=f"{label} (max {np.max(np.abs(err)):.2f})")
-    for k, ax in enumerate(axes):
-        _shade_phases(ax, phases, label=k == 0)
-    axes[0].set_ylabel("joint error [mdeg]")
-    axes[0].grid(True, alpha=0.35)
-    axes[0].legend(loc="upper right", fontsize=7, ncol=2)
-    if tcp_error is not None:
-        tcp = _array("tcp_error", tcp_error, 1)
-        _same_length("t", t, "tcp_error", tcp)
-        axes[1].plot(t, tcp * M_TO_MM, color=ACTUAL_COLOR, lw=1.1, label=f"TCP (max {tcp.max() * M_TO_MM:.3f} mm)")
-        axes[1].set_ylabel("TCP error [mm]")
-        axes[1].grid(True, alpha=0.35)
-        axes[1].legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("time [s]")
+    motions = _check_motions(motions)
+    n = motions[0].following_error.shape[1]
+    labels = _joint_labels(joint_names, n)
+    offsets, gap = motion_offsets(motions)
+    fig = _figure(11.0, 7.2)
+    axes = fig.subplots(2, 1, squeeze=False)[:, 0]
+    fe = np.max([np.abs(m.following_error).max(axis=0) for m in motions], axis=0)
+    tcp_max = max(float(np.max(m.tcp_error)) for m in motions)
+    for k, (m, off) in enumerate(zip(motions, offsets)):
+        for i in range(n):
+            axes[0].plot(off + m.t, m.following_error[:, i] * RAD_TO_DEG * 1e3, lw=1.0,
+                         color=METHOD_COLORS[i % len(METHOD_COLORS)] if i < len(METHOD_COLORS) else "#868e96",
+                         label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f})" if k == 0 else None)
+        axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1,
+                     label=f"TCP (max {tcp_max * M_TO_MM:.3f} mm)" if k == 0 else None)
+    for ax, (name, worst, tol, unit, scale) in zip(axes, (
+            ("joint following error", fe.max(), following_tolerance, "mdeg", RAD_TO_DEG * 1e3),
+            ("TCP tracking error", tcp_max, tcp_tolerance, "mm", M_TO_MM))):
+        _motion_axis(ax, motions, offsets, gap)
+        ax.grid(True, alpha=0.35)
+        ax.set_ylabel(f"{name} [{unit}]")
+        head = name[0].upper() + name[1:]
+        if tol is not None:
+            head += f": max {worst * scale:.3g} {unit}, tolerance {tol * scale:.4g} {unit}: {_mark(worst <= tol)}"
+        ax.set_title(head, fontsize=9, pad=22, color="black" if tol is None or worst <= tol else FAIL_COLOR)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, frameon=False)
+    _motion_xlabel(axes[1])
     fig.suptitle(title)
     fig.tight_layout()
     return fig
 
 
-def plot_tracking_error(t, joint_error, filename, joint_names=None, tcp_error=None, title="Tracking error",
-                        phases=None, dpi=DPI):
+def plot_tracking_error(motions, filename, joint_names=None, following_tolerance=None, tcp_tolerance=None,
+                        title="Tracking error (actual − set)", dpi=DPI):
     """Write :func:`tracking_error_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(tracking_error_figure(t, joint_error, joint_names, tcp_error, title, phases), filename, dpi)
+    return _save(tracking_error_figure(motions, joint_names, following_tolerance, tcp_tolerance, title), filename, dpi)
 
 
 # --- bus cycle ------------------------------------------------------------------------------------
@@ -379,13 +443,15 @@ def cycle_statistics(periods):
             "max": float(p.max()), "p99": float(np.percentile(p, 99)), "p99.9": float(np.percentile(p, 99.9))}
 
 
-def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period"):
+def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", miss_factor=2.0, allowed_misses=0):
     """Histogram of measured bus cycle periods with the nominal period and statistics.
 
     Parameters
     ----------
     periods : (K,) s, time between consecutive cycle starts
     nominal_period : float, s (e.g. 0.001)
+    miss_factor : a period longer than this x nominal is a deadline miss (dashed line)
+    allowed_misses : int, the title marks PASS when there are at most this many
 
     Returns
     -------
@@ -401,6 +467,10 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period"):
     ax.hist(us, bins=min(120, max(10, int(np.sqrt(len(us))))), color=SET_COLOR, alpha=0.85, log=True)
     ax.axvline(nominal_period * S_TO_US, color=ACTUAL_COLOR, lw=1.5, ls="--",
                label=f"nominal {nominal_period * S_TO_US:.0f} µs")
+    misses = int(np.count_nonzero(p > miss_factor * nominal_period))
+    ax.axvline(miss_factor * nominal_period * S_TO_US, color=FAIL_COLOR, lw=1.2, ls=":",
+               label=f"deadline miss beyond {miss_factor:g} × nominal")
+    title += f": {misses} deadline misses, tolerance {allowed_misses}: {_mark(misses <= allowed_misses)}"
     text = "\n".join([f"cycles  {stats['count']}",
                       f"mean    {stats['mean'] * S_TO_US:9.2f} µs",
                       f"std     {stats['std'] * S_TO_US:9.2f} µs",
@@ -413,18 +483,19 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period"):
     ax.set_ylabel("count")
     ax.grid(True, alpha=0.35)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10, color="black" if misses <= allowed_misses else FAIL_COLOR)
     fig.tight_layout()
     return fig
 
 
-def plot_cycle_histogram(periods, nominal_period, filename, title="Bus cycle period", dpi=DPI):
+def plot_cycle_histogram(periods, nominal_period, filename, title="Bus cycle period", miss_factor=2.0,
+                         allowed_misses=0, dpi=DPI):
     """Write :func:`cycle_histogram_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(cycle_histogram_figure(periods, nominal_period, title), filename, dpi)
+    return _save(cycle_histogram_figure(periods, nominal_period, title, miss_factor, allowed_misses), filename, dpi)
 
 
 __all__: Sequence[str] = [
-    "joint_tracking_figure", "plot_joint_tracking", "tcp_path_figure", "plot_tcp_path", "distance_to_polyline",
+    "motion_offsets", "joint_tracking_figure", "plot_joint_tracking", "tcp_path_figure", "plot_tcp_path",
     "interpolation_comparison_figure", "plot_interpolation_comparison", "tracking_error_figure",
     "plot_tracking_error", "cycle_statistics", "cycle_histogram_figure", "plot_cycle_histogram",
 ]

@@ -3,16 +3,17 @@ durations, result codes, bus cycle statistics; ``report.md`` and a self-containe
 
 Pure core: numpy arrays and dataclasses in, files out (no rospy, no message types).
 
-Deviation definitions (all distances in m, in the robot base frame):
+Every number is the maximum of a series of :mod:`industrial_motion.viz.series` (the arrays the
+plots draw), over the motion's window [goal sent, result received]:
 
-- *planned* deviation of a LIN / CIRC: max distance of the TCP of the fine-interpolated setpoints
-  (FK of the 1 kHz stream the hardware played during the motion) from the ideal line segment
-  (paper Eq. 1-3) or circle (Eq. 4-7) through the commanded points;
+- *planned* deviation of a LIN / CIRC: max distance of the TCP of the played 1 kHz setpoints from
+  the ideal line segment (paper Eq. 1-3) or circle (Eq. 4-7) through the commanded points;
 - *executed* deviation: the same for the TCP of the measured ``joint_states``;
-- *TCP tracking*: max distance of the executed TCP from the polyline of the set TCP path (all
-  motions, PTP included, where there is no ideal Cartesian geometry);
-- *following error* per joint: max |q_actual(t) - q_set(t)| with q_set linearly interpolated at the
-  joint_states stamps (rad).
+- *TCP tracking error*: max |FK(q_actual(t)) - FK(q_set(t))| at the joint_states stamps;
+- *following error* per joint: max |q_actual(t) - q_set(t)| (rad);
+- *peak jerk* per joint: max |d(acceleration)/dt| of the planned trajectory (rad/s^3).
+
+:class:`Tolerances` holds the bound each number is judged against (the pass/fail marks).
 """
 from __future__ import annotations
 
@@ -27,8 +28,7 @@ import numpy as np
 
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
-from industrial_motion.model.kinematics import fk_batch
-from industrial_motion.viz.plots import distance_to_polyline
+from industrial_motion.viz.series import interpolate_set, motion_series, series_max
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
 RAD_TO_DEG = 180.0 / np.pi
@@ -197,24 +197,68 @@ class MotionMetrics:
     following_error_max: np.ndarray      # (n,) rad
     setpoints: int
     joint_states: int
+    peak_jerk: np.ndarray = None         # (n,) rad/s^3, planned trajectory (NaN when it has no accelerations)
 
     @property
     def succeeded(self):
         return self.result_code == FollowJointTrajectoryErrorCode.SUCCESSFUL
 
 
-def _window(t, t0, t1):
-    t = np.asarray(t, dtype=float)
-    return (t >= t0) & (t <= t1)
+@dataclass(frozen=True)
+class Tolerances:
+    """The bounds the report and the figures judge a run against (SI units).
+
+    Attributes
+    ----------
+    following_error : rad, per joint: the trajectory server's default path tolerance
+        (config/controller.yaml ``path_tolerance``)
+    planned_deviation : m, setpoint TCP vs. the ideal line / arc: the planner's Cartesian position
+        tolerance (planning.joint_path.DEFAULT_POSITION_TOLERANCE)
+    executed_deviation : m, measured TCP vs. the ideal line / arc; and the TCP tracking error: the
+        demo's acceptance bound (1 mm)
+    max_jerk : (n,) rad/s^3, the robot's jerk limits (config/robot.yaml ``max_jerk``), or None
+    deadline_misses : int, bus cycles allowed to start later than 2 x nominal
+    """
+
+    following_error: float = 0.1
+    planned_deviation: float = 1e-5
+    executed_deviation: float = 1e-3
+    max_jerk: Optional[np.ndarray] = None
+    deadline_misses: int = 0
+
+    def checks(self, m: "MotionMetrics"):
+        """{quantity: (value, bound, passed)} for the numbers of ``m`` that have data (NaN ones are left out)."""
+        out = {}
+        for key, value, bound in (("planned deviation", m.planned_deviation_max, self.planned_deviation),
+                                  ("executed deviation", m.executed_deviation_max, self.executed_deviation),
+                                  ("TCP tracking error", m.tcp_tracking_max, self.executed_deviation),
+                                  ("following error", series_max(m.following_error_max), self.following_error)):
+            if np.isfinite(value):
+                out[key] = (float(value), bound, bool(value <= bound))
+        if self.max_jerk is not None and m.peak_jerk is not None and np.all(np.isfinite(m.peak_jerk)):
+            ratio = np.asarray(m.peak_jerk) / np.asarray(self.max_jerk)
+            out["peak jerk / limit"] = (float(ratio.max()), 1.0, bool(ratio.max() <= 1.0 + JERK_LIMIT_SLACK))
+        return out
 
 
-def interpolate_set(t_set, q_set, t):
-    """Set positions (M, n) at times ``t`` (M,), linear between 1 kHz setpoints (held outside)."""
-    t_set, q_set = np.asarray(t_set, float), np.asarray(q_set, float)
-    return np.stack([np.interp(t, t_set, q_set[:, i]) for i in range(q_set.shape[1])], axis=1)
+#: Relative slack on the jerk limit: the finite-difference jerk of a jerk-limited plan sits on the limit.
+JERK_LIMIT_SLACK = 0.02
 
 
-def motion_metrics(model, record: MotionRecord, t_set, q_set, t_actual, q_actual) -> MotionMetrics:
+def tolerances_for(model, controller_config=None):
+    """:class:`Tolerances` of ``model`` (its max_jerk) and the controller's path tolerance (dict of
+    config/controller.yaml, or None for the defaults)."""
+    path_tol = float((controller_config or {}).get("path_tolerance", Tolerances.following_error))
+    jerk = np.asarray(model.limits.max_jerk, float)
+    return Tolerances(following_error=path_tol, max_jerk=jerk if np.all(np.isfinite(jerk)) else None)
+
+
+def mark(passed):
+    """The pass/fail mark of the report and the figures."""
+    return "PASS" if passed else "FAIL"
+
+
+def motion_metrics(model, record: MotionRecord, t_set, q_set, t_actual, q_actual, series=None) -> MotionMetrics:
     """Numbers of one motion from the whole run's set and actual streams.
 
     Parameters
@@ -223,44 +267,31 @@ def motion_metrics(model, record: MotionRecord, t_set, q_set, t_actual, q_actual
     record : MotionRecord
     t_set : (M,) s, q_set : (M, n) rad — played setpoints of the whole run (bag_reader)
     t_actual : (K,) s, q_actual : (K, n) rad — joint_states of the whole run
+    series : the motion's MotionSeries when already computed (the plots' data), else computed here
 
     Returns
     -------
-    MotionMetrics; deviations and errors are NaN when the motion was not executed or no sample
+    MotionMetrics: the maxima of the series; NaN when the motion was not executed or no sample
     falls in its time window [t_start, t_end].
     """
+    if series is None:
+        series = motion_series(model, record, result_name(record.result_code), t_set, q_set, t_actual, q_actual)
     n = len(model.joint_names)
     nan = float("nan")
+    jerk = series_max(series.planned_jerk) if series.planned_jerk.size else np.full(n, nan)
     base = dict(name=record.name, motion_type=record.motion_type, geometry=record.ideal.describe(),
                 result_code=record.result_code, result_string=record.result_string,
                 plan_error_code=record.plan_error_code, planned_duration=record.planned_duration,
-                planning_time=record.planning_time, tcp_speed=record.tcp_speed)
+                planning_time=record.planning_time, tcp_speed=record.tcp_speed, peak_jerk=jerk)
     if not record.executed:
         return MotionMetrics(**base, executed_duration=nan, planned_deviation_max=nan, executed_deviation_max=nan,
                              tcp_tracking_max=nan, following_error_max=np.full(n, nan), setpoints=0, joint_states=0)
-    t_set, q_set = np.asarray(t_set, float), np.asarray(q_set, float)
-    t_actual, q_actual = np.asarray(t_actual, float), np.asarray(q_actual, float)
-    ws, wa = _window(t_set, record.t_start, record.t_end), _window(t_actual, record.t_start, record.t_end)
-    planned_dev = executed_dev = tracking = nan
-    follow = np.full(n, nan)
-    p_set = fk_batch(model, q_set[ws])[:, :3, 3] if np.any(ws) else np.zeros((0, 3))
-    p_act = fk_batch(model, q_actual[wa])[:, :3, 3] if np.any(wa) else np.zeros((0, 3))
-    if record.ideal.kind != "none":
-        if len(p_set):
-            planned_dev = float(np.max(record.ideal.distance(p_set)))
-        if len(p_act):
-            executed_dev = float(np.max(record.ideal.distance(p_act)))
-    if len(p_set) and len(p_act):
-        tracking = float(np.max(distance_to_polyline(p_act, p_set)))
-    if np.any(wa) and len(t_set) >= 2:
-        inside = wa & (t_actual >= t_set[0]) & (t_actual <= t_set[-1])
-        if np.any(inside):
-            err = q_actual[inside] - interpolate_set(t_set, q_set, t_actual[inside])
-            follow = np.max(np.abs(err), axis=0)
     return MotionMetrics(**base, executed_duration=float(record.t_end - record.t_start),
-                         planned_deviation_max=planned_dev, executed_deviation_max=executed_dev,
-                         tcp_tracking_max=tracking, following_error_max=follow, setpoints=int(np.count_nonzero(ws)),
-                         joint_states=int(np.count_nonzero(wa)))
+                         planned_deviation_max=series_max(series.set_deviation),
+                         executed_deviation_max=series_max(series.actual_deviation),
+                         tcp_tracking_max=series_max(series.tcp_error),
+                         following_error_max=series_max(series.following_error) if len(series.t) else np.full(n, nan),
+                         setpoints=len(series.t_set), joint_states=len(series.t))
 
 
 #: A cycle whose measured start-to-start period exceeds this multiple of the nominal period is a
@@ -366,20 +397,48 @@ def _s(x):
     return "n/a" if not np.isfinite(x) else f"{x:.3f}"
 
 
-def _motion_rows(metrics: Sequence[MotionMetrics]):
-    header = ["motion", "type", "geometry", "result", "planned [s]", "executed [s]", "planning [ms]",
-              "planned dev. [µm]", "executed dev. [µm]", "TCP tracking [µm]", "max following error [mdeg]"]
+def _checks_text(checks):
+    """"PASS" or "FAIL: <quantity> <value> > <bound>; ..." of Tolerances.checks."""
+    failed = [(k, v, b) for k, (v, b, ok) in checks.items() if not ok]
+    if not failed:
+        return mark(True)
+
+    def fmt(k, x):
+        return f"{x:.2f}" if k.startswith("peak jerk") else (f"{x:.4g} rad" if k == "following error"
+                                                             else f"{x * 1e3:.4g} mm")
+    return mark(False) + ": " + "; ".join(f"{k} {fmt(k, v)} > {fmt(k, b)}" for k, v, b in failed)
+
+
+def _motion_rows(metrics: Sequence[MotionMetrics], tolerances=None):
+    header = ["motion", "type", "geometry", "result", "checks", "planned [s]", "executed [s]", "planning [ms]",
+              "planned dev. [µm]", "executed dev. [µm]", "TCP tracking error [µm]", "max following error [mdeg]",
+              "peak jerk [rad/s³]"]
+    tolerances = tolerances or Tolerances()
     rows = []
     for m in metrics:
         fe = "n/a" if not np.all(np.isfinite(m.following_error_max)) else \
             " / ".join(f"{e * RAD_TO_DEG * 1e3:.2f}" for e in m.following_error_max)
+        jerk = "n/a" if m.peak_jerk is None or not np.all(np.isfinite(m.peak_jerk)) else \
+            " / ".join(f"{j:.0f}" for j in m.peak_jerk)
         result = f"{result_name(m.result_code)} ({m.result_code})" if m.result_code is not None else \
             f"plan {PLAN_NAMES.get(m.plan_error_code, m.plan_error_code)} ({m.plan_error_code})"
+        checks = _checks_text(tolerances.checks(m)) if m.succeeded else mark(False) + ": " + result
         rows.append([m.name, m.motion_type + (f" @ {m.tcp_speed * 1e3:.0f} mm/s" if m.tcp_speed > 0 else ""),
-                     m.geometry, result, _s(m.planned_duration), _s(m.executed_duration),
+                     m.geometry, result, checks, _s(m.planned_duration), _s(m.executed_duration),
                      f"{m.planning_time * 1e3:.1f}", _um(m.planned_deviation_max), _um(m.executed_deviation_max),
-                     _um(m.tcp_tracking_max), fe])
+                     _um(m.tcp_tracking_max), fe, jerk])
     return header, rows
+
+
+def _tolerance_rows(t: Tolerances, joint_names=None):
+    jerk = "none" if t.max_jerk is None else " / ".join(f"{j:.1f}" for j in t.max_jerk) + " rad/s³" + (
+        f" ({' / '.join(joint_names)})" if joint_names else "")
+    return [("following error, per joint (trajectory server path tolerance)",
+             f"{t.following_error:.4g} rad = {np.rad2deg(t.following_error):.2f}°"),
+            ("planned deviation from the ideal line / arc (planner tolerance)", f"{t.planned_deviation * 1e6:.1f} µm"),
+            ("executed deviation and TCP tracking error (demo acceptance)", f"{t.executed_deviation * 1e3:.1f} mm"),
+            (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for finite differences)", jerk),
+            (f"bus cycles later than {DEADLINE_MISS_FACTOR:g} × nominal", str(t.deadline_misses))]
 
 
 def _cycle_rows(c: CycleReport):
@@ -406,7 +465,7 @@ def _md_table(header, rows):
 
 
 def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleReport, images=(), title="Demo report",
-                 facts=(), joint_names=None, skipped=()):
+                 facts=(), joint_names=None, skipped=(), tolerances=None):
     """Write ``report.md`` and ``report.html`` (images base64-embedded) into ``directory``.
 
     Parameters
@@ -418,27 +477,35 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
     facts : sequence of (label, value) lines for the run (date, hardware, robot, bag, ...)
     joint_names : names for the following-error column header
     skipped : names of the motions not attempted (after a failure); they count as not successful
+    tolerances : Tolerances the "checks" column and the tolerance table use (defaults when None)
 
     Returns
     -------
     (md_path, html_path)
     """
     os.makedirs(directory, exist_ok=True)
-    header, rows = _motion_rows(metrics)
+    tolerances = tolerances or Tolerances()
+    header, rows = _motion_rows(metrics, tolerances)
     if joint_names:
-        header[-1] = f"max following error [mdeg] ({' / '.join(joint_names)})"
+        header[-2] = f"max following error [mdeg] ({' / '.join(joint_names)})"
+    tol_rows = _tolerance_rows(tolerances, joint_names)
+    bus_ok = cycles.deadline_misses <= tolerances.deadline_misses and not cycles.faults
     ok = sum(1 for m in metrics if m.succeeded)
     summary = f"{ok} of {len(metrics) + len(skipped)} motions SUCCESSFUL" + (
         f" (skipped after a failure: {', '.join(skipped)})" if skipped else "")
-    notes = ("Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed deviation: "
-             "FK of the measured joint_states vs. the same; TCP tracking: executed TCP vs. the set TCP path; "
-             "following error: |q_actual − q_set| at the joint_states stamps. Bus-cycle statistics and histogram: "
+    notes = ("Every number is the maximum of a line in the figures below, over the motion's window (goal sent .. "
+             "result). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
+             "deviation: FK of the measured joint_states vs. the same; TCP tracking error: |TCP actual − TCP set| at "
+             "the same instant; following error: |q_actual − q_set| at the joint_states stamps; peak jerk: of the "
+             "planned trajectory, per joint. Bus-cycle statistics and histogram: "
              "every start-to-start cycle period the hardware measured during the recording (hardware/cycle_periods), "
              f"deadline miss = period > {DEADLINE_MISS_FACTOR:g} × nominal.")
     md = [f"# {title}", ""]
     md += [f"- **{k}**: {v}" for k, v in facts]
     md += [f"- **result**: {summary}", "", "## Motions", "", _md_table(header, rows), "", notes, "",
-           "## Bus cycle", "", _md_table(["quantity", "value"], _cycle_rows(cycles)), "", "## Figures", ""]
+           "## Tolerances", "", _md_table(["quantity", "bound"], tol_rows), "",
+           f"## Bus cycle: {mark(bus_ok)}", "", _md_table(["quantity", "value"], _cycle_rows(cycles)), "",
+           "## Figures", ""]
     for caption, path in images:
         md += [f"### {caption}", "", f"![{caption}]({os.path.relpath(path, directory)})", ""]
     md_path = os.path.join(directory, "report.md")
@@ -460,7 +527,8 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
     parts += [f"<li><b>{esc(k)}</b>: {esc(str(v))}</li>" for k, v in facts]
     cls = "" if ok == len(metrics) and not skipped else " class='fail'"
     parts += [f"<li{cls}><b>result</b>: {esc(summary)}</li></ul>", "<h2>Motions</h2>", table(header, rows),
-              f"<p>{esc(notes)}</p>", "<h2>Bus cycle</h2>", table(["quantity", "value"], _cycle_rows(cycles)),
+              f"<p>{esc(notes)}</p>", "<h2>Tolerances</h2>", table(["quantity", "bound"], tol_rows),
+              f"<h2>Bus cycle: {mark(bus_ok)}</h2>", table(["quantity", "value"], _cycle_rows(cycles)),
               "<h2>Figures</h2>"]
     for caption, path in images:
         with open(path, "rb") as f:
@@ -473,5 +541,6 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
     return md_path, html_path
 
 
-__all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport", "motion_metrics", "cycle_report",
-           "DEADLINE_MISS_FACTOR", "write_report", "interpolate_set", "result_name"]
+__all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
+           "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "write_report", "interpolate_set", "result_name",
+           "Tolerances", "tolerances_for", "mark"]
