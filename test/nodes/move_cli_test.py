@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """The `move` command-line tool, run as a user runs it (`rosrun industrial_motion move ...`), against
 the stack of test/move_cli.test: it plans, executes, prints the result code, the durations and the
-measured path error, and exits 0; a goal out of reach prints the planner's error code and exits 1.
+measured path error, and exits 0; a goal out of reach is reported as unreachable with its distance
+from the workspace and exits 1; a request the planner rejects as malformed is one line and exit 2
+(the usage errors found before connecting are test/unit/test_move_cli_usage.py); a YAML program runs
+its motions one after another.
 """
 import os
 import re
@@ -18,10 +21,10 @@ MOVE_TIMEOUT = 90.0
 PATH_ERROR_LIMIT_MM = 0.5
 
 
-def move(*args):
-    """(exit status, stdout) of `rosrun industrial_motion move ARGS`."""
+def move(*args, timeout=MOVE_TIMEOUT):
+    """(exit status, stdout + stderr) of `rosrun industrial_motion move ARGS`."""
     proc = subprocess.run(["rosrun", "industrial_motion", "move", *args], capture_output=True, text=True,
-                          timeout=MOVE_TIMEOUT, env=dict(os.environ))
+                          timeout=timeout, env=dict(os.environ))
     return proc.returncode, proc.stdout + proc.stderr
 
 
@@ -58,11 +61,47 @@ class MoveCli(unittest.TestCase):
         self.assertIn("from the arc", out)
         self.assertLess(printed_path_error_mm(out), PATH_ERROR_LIMIT_MM, out)
 
-    def test_4_unreachable_goal_prints_the_ik_error_code_and_exits_1(self):
+    def test_4_unreachable_goal_is_reported_as_unreachable_with_its_distance_and_exits_1(self):
         code, out = move("lin", "2.0", "0", "0")
         self.assertEqual(code, 1, out)
-        self.assertIn("NO_IK_SOLUTION (-31)", out)
+        self.assertEqual(len(out.splitlines()), 1, out)
+        self.assertIn("plan: NO_IK_SOLUTION (-31): GoalUnreachable: goal_pose is unreachable: position [2.0, 0.0, 0.0]",
+                      out)
+        self.assertRegex(out, r"wrist centre is [0-9.]+ m outside its reachable set")
+        self.assertNotIn("waypoint", out)
         self.assertNotIn("result:", out)  # nothing was sent to the robot
+
+    def test_5_a_joint_goal_of_the_wrong_size_is_one_line_and_exit_status_2(self):
+        code, out = move("ptp", "--joints", "0", "0", "0")
+        self.assertEqual(code, 2, out)
+        self.assertEqual(out.splitlines(), ["move: error: INVALID_GOAL_CONSTRAINTS (-16): InvalidMotionRequest: "
+                                            "goal_joint_positions has 3 values for 6 goal_joint_names"])
+
+    def test_6_an_unknown_frame_is_one_line_and_exit_status_2(self):
+        code, out = move("lin", "0", "0", "0.1", "--frame", "no_such_link")
+        self.assertEqual(code, 2, out)
+        self.assertEqual(len(out.splitlines()), 1, out)
+        self.assertIn("FRAME_TRANSFORM_FAILURE (-21)", out)
+
+    def test_7_plan_only_prints_the_answer_and_does_not_move(self):
+        code, out = move("lin", "0", "0", "0.05", "--relative", "--speed", "10", "--plan-only")
+        self.assertEqual(code, 0, out)
+        self.assertRegex(out, r"plan: SUCCESS, [0-9]+ points, duration [0-9.]+ s, path 50\.0 mm")
+        self.assertIn("warning: tcp_speed 10 m/s is above cartesian_limits.max_trans_vel", out)
+        self.assertNotIn("result:", out)
+
+    def test_8_a_program_runs_its_motions_in_order_and_states_the_ignored_blend_radii(self):
+        path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                            "config", "programs", "square.yaml")
+        code, out = move("program", path, timeout=5 * MOVE_TIMEOUT)
+        self.assertEqual(code, 0, out)
+        self.assertEqual(re.findall(r"== motion ([0-9])/5: (\w+)", out),
+                         [("1", "ptp"), ("2", "lin"), ("3", "lin"), ("4", "lin"), ("5", "circ")])
+        self.assertEqual(out.count("blend_radius 0.02 m ignored: each motion stops at its goal"), 2)
+        self.assertEqual(out.count("result: SUCCESSFUL (0)"), 5, out)
+        errors = [float(e) for e in re.findall(r"path error: max ([0-9.]+) mm", out)]
+        self.assertEqual(len(errors), 5, out)
+        self.assertLess(max(errors[1:]), PATH_ERROR_LIMIT_MM, out)
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ from typing import Optional, Tuple
 import numpy as np
 
 from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
-from industrial_motion.errors import InvalidInput, MoveItErrorCode
-from industrial_motion.model.kinematics import fk, fk_batch
+from industrial_motion.errors import InvalidInput, MoveItErrorCode, UnreachablePose
+from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
 from industrial_motion.planning.plan_summary import summarize
 from industrial_motion.planning.ompl_planner import DEFAULT_PLANNER, OmplPlanner, StartOutOfLimits, check_joint_limits
 from industrial_motion.planning.joint_path import joint_path
@@ -173,6 +173,22 @@ def _scaling(name, value):
     return validate_scaling(name, value, InvalidMotionRequest, f" (0 = {DEFAULT_SCALING})")
 
 
+class GoalUnreachable(UnreachablePose):
+    """The goal pose itself has no IK solution (checked before any waypoint is planned)."""
+
+
+def _check_goal_reachable(model, base_M_goal, seed):
+    """Raise GoalUnreachable (with ``distance``, m, from the reachable set where known) for a goal pose
+    without an IK solution within the joint limits."""
+    try:
+        solve_ik(model, np.asarray(base_M_goal, dtype=float), np.asarray(seed, dtype=float))
+    except UnreachablePose as exc:
+        p = np.round(np.asarray(base_M_goal, dtype=float)[:3, 3], 4).tolist()
+        err = GoalUnreachable(f"goal_pose is unreachable: position {p} m: {exc}")
+        err.distance = getattr(exc, "distance", None)
+        raise err from None
+
+
 class TrajectoryGenerator(abc.ABC):
     """Template method for one motion type (subclasses: :class:`PtpGenerator`, :class:`LinGenerator`,
     :class:`CircGenerator`).
@@ -291,6 +307,8 @@ class _CartesianGenerator(TrajectoryGenerator):
         speed = float(request.tcp_speed)
         if not np.isfinite(speed) or speed < 0:
             raise InvalidMotionRequest(f"tcp_speed = {speed} m/s must be >= 0 (0 = default)")
+        if request.base_M_goal is not None:
+            _check_goal_reachable(self.model, request.base_M_goal, request.start_position)
 
     @abc.abstractmethod
     def _cartesian_path(self, request, info):

@@ -22,7 +22,7 @@ from visualization_msgs.msg import MarkerArray
 from industrial_motion.planning.collision import CollisionScene, Obstacle
 from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
-from industrial_motion.model.kinematics import link_poses
+from industrial_motion.model.kinematics import fk, link_poses
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
 from industrial_motion.planning.joint_path import reference_manipulability
 from industrial_motion.ros.conversions import (matrix_from_pose, ordered_positions, pose_array_from_matrices,
@@ -138,8 +138,15 @@ class PlannerNode:
         return q
 
     @staticmethod
-    def _goal_pose_matrix(pose, warnings):
-        """(4, 4) of goal_pose.pose; a non-unit quaternion is normalised with a warning, norm 0 rejected."""
+    def _goal_pose_matrix(pose, warnings, keep_orientation):
+        """(4, 4) of goal_pose.pose; a non-unit quaternion is normalised with a warning, norm 0 rejected
+        (the orientation is not read with keep_orientation)."""
+        if keep_orientation:
+            base_M_goal = np.eye(4)
+            base_M_goal[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
+            if not np.all(np.isfinite(base_M_goal)):
+                raise InvalidMotionRequest(f"goal_pose.pose.position {base_M_goal[:3, 3].tolist()} is not finite")
+            return base_M_goal
         o = pose.orientation
         norm = float(np.linalg.norm([o.x, o.y, o.z, o.w]))
         try:
@@ -149,6 +156,18 @@ class PlannerNode:
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
             warnings.append(f"goal_pose.pose.orientation ({o.x:g}, {o.y:g}, {o.z:g}, {o.w:g}) has norm {norm:.6g}: "
                             f"normalised")
+        return base_M_goal
+
+    def _relative_goal(self, req, q0, warnings):
+        """Base-frame goal of relative_position / keep_orientation (srv/PlanMotion.srv)."""
+        base_M_start = fk(self.model, q0)
+        base_M_frame = self._base_M_frame(req.goal_pose.header.frame_id, q0)
+        frame_M_goal = self._goal_pose_matrix(req.goal_pose.pose, warnings, req.keep_orientation)
+        base_M_goal = base_M_frame @ frame_M_goal
+        if req.relative_position:
+            base_M_goal[:3, 3] = base_M_start[:3, 3] + base_M_frame[:3, :3] @ frame_M_goal[:3, 3]
+        if req.keep_orientation:
+            base_M_goal[:3, :3] = base_M_start[:3, :3]
         return base_M_goal
 
     def motion_request(self, req, warnings=None):
@@ -166,13 +185,18 @@ class PlannerNode:
         goal_q, base_M_goal, aux, aux_mode = None, None, None, AuxMode.INTERIM
         if len(req.goal_joint_positions):
             goal_q = self._goal_position(req, q0)
+        elif req.relative_position or req.keep_orientation:
+            base_M_goal = self._relative_goal(req, q0, warnings)
         else:
             base_M_frame = self._base_M_frame(req.goal_pose.header.frame_id, q0)
-            base_M_goal = base_M_frame @ self._goal_pose_matrix(req.goal_pose.pose, warnings)
+            base_M_goal = base_M_frame @ self._goal_pose_matrix(req.goal_pose.pose, warnings, False)
         if req.circ_aux_mode != req.AUX_NONE:
             base_M_frame = self._base_M_frame(req.goal_pose.header.frame_id, q0)
             p = req.circ_aux_point
-            aux = (base_M_frame @ np.array([p.x, p.y, p.z, 1.0]))[:3]
+            if req.relative_position:  # an offset in the frame's axes from the start TCP position
+                aux = fk(self.model, q0)[:3, 3] + base_M_frame[:3, :3] @ np.array([p.x, p.y, p.z])
+            else:
+                aux = (base_M_frame @ np.array([p.x, p.y, p.z, 1.0]))[:3]
             aux_mode = AuxMode(req.circ_aux_mode)
         return MotionRequest(MotionType(req.motion_type), q0, goal_q, base_M_goal, aux, aux_mode,
                              req.tcp_speed, req.velocity_scaling, req.acceleration_scaling, req.planner_id,

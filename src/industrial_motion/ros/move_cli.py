@@ -1,0 +1,216 @@
+"""The ``move`` command-line tool: plan one motion (or a YAML program of motions) with the
+motion_planner, execute it on the trajectory server, print the result and the measured path error.
+
+Usage errors are one line on stderr and exit status 2, before anything connects to ROS: the module
+imports only the standard library at the top; rospy, the messages and the kinematics are imported
+when they are needed (the kinematics only after the plan was sent). Exit status: 0 every motion
+SUCCESSFUL, 1 a plan or an execution failed (or the stack is not running), 2 a wrong invocation
+(including a request the planner rejects as malformed: INVALID_GOAL_CONSTRAINTS, FRAME_TRANSFORM_FAILURE).
+"""
+import argparse
+import math
+import sys
+
+from industrial_motion.errors import MoveItErrorCode  # no imports of its own
+
+#: s, how long to wait for the planner service, the action server and joint_states.
+STACK_WAIT_TIMEOUT = 10.0
+#: s, joint_states still recorded after the result arrives (the last measured states of the motion).
+RECORD_TAIL = 0.05
+#: PlanMotion codes that mean the request itself is wrong (exit status 2): INVALID_GOAL_CONSTRAINTS,
+#: FRAME_TRANSFORM_FAILURE.
+USAGE_CODES = (MoveItErrorCode.INVALID_GOAL_CONSTRAINTS, MoveItErrorCode.FRAME_TRANSFORM_FAILURE)
+PLANNER_SERVICE = "motion_planner/plan_motion"
+
+EXAMPLES = {
+    "lin": """examples:
+  move lin 0 0.1 -0.05 --relative --speed 0.2     10 cm along +y, 5 cm down, at 0.2 m/s
+  move lin 0.35 0.1 0.5 --rpy 3.1416 0 0           to a base-frame pose, tool pointing down""",
+    "circ": """examples:
+  move circ 0 -0.1 0 --relative --interim 0.05 -0.05 0   arc through an interim point
+  move circ 0.3 0.2 0.5 --center 0.3 0.1 0.5 --speed 0.1 arc about a centre point""",
+    "ptp": """examples:
+  move ptp --joints 0 0 0 0 0.5 0                  joint goal, rad, planning-group order
+  move ptp 0.4 0 0.6 --rpy 3.1416 0 0 --planner RRTstar   pose goal, OMPL planner of your choice""",
+    "program": """A program is a YAML list of motions run one after another; each item has `type` (ptp, lin,
+circ) and the options of `move <type>` as keys (dashes or underscores), e.g.
+
+  - {type: ptp, joints: [0, 0, 0, 0, 0.5, 0]}
+  - {type: lin, xyz: [0, 0.1, -0.05], relative: true, speed: 0.2}
+  - {type: circ, xyz: [0, -0.1, 0], interim: [0.05, -0.05, 0], relative: true}
+
+blend_radius is accepted and ignored (each motion stops at its goal); the program stops at the first
+failed motion.
+
+example:
+  move program config/programs/square.yaml""",
+}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (exit status 2)."""
+
+    def error(self, message):
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        sys.exit(2)
+
+
+class UsageError(Exception):
+    """A wrong invocation found after parsing (one line, exit status 2)."""
+
+
+class RaisingParser(OneLineParser):
+    """argparse whose errors raise UsageError (a program's motions are reported with their index)."""
+
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _common(p, cartesian):
+    if cartesian:
+        for axis in "xyz":
+            p.add_argument(axis, type=float, help=f"goal TCP {axis}, m (base frame, or an offset with --relative)")
+        p.add_argument("--speed", type=float, default=0.0, help="TCP speed, m/s (0 = planner default)")
+    p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
+                   help="goal orientation, rad (URDF rpy); without it the current orientation is kept")
+    p.add_argument("--relative", action="store_true", help="positions are offsets from the current TCP position")
+    p.add_argument("--frame", default="", help="frame of the positions: base frame (default) or a robot link")
+    p.add_argument("--velocity-scaling", type=float, default=0.0, metavar="S",
+                   help="fraction (0, 1] of the joint velocity limits (0 = 1)")
+    p.add_argument("--acceleration-scaling", type=float, default=0.0, metavar="S",
+                   help="fraction (0, 1] of the joint acceleration limits (0 = 1)")
+    p.add_argument("--plan-only", action="store_true", help="plan and print the answer, do not move")
+    p.add_argument("--timeout", type=float, default=60.0, help="s to wait for the execution result")
+
+
+def parser(cls=OneLineParser):
+    """The argparse parser of ``move`` (one subcommand per motion type, plus ``program``)."""
+    top = cls(prog="move", description="Plan a PTP / LIN / CIRC motion with the motion_planner, execute "
+                        "it and print the result code, the durations and the measured TCP path error. Exit status "
+                        "0 success, 1 planning or execution failed, 2 wrong invocation.",
+                        epilog="examples:\n" + "\n".join(EXAMPLES[k].split("\n", 1)[1] for k in ("lin", "circ", "ptp"))
+                        + "\n  move program config/programs/square.yaml       a YAML list of motions"
+                        "\n\nmove <motion> --help shows the options and examples of one motion.",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = top.add_subparsers(dest="motion", metavar="{ptp,lin,circ,program}", required=True, parser_class=cls,
+                             help="the motion type (or a program of motions)")
+    fmt = argparse.RawDescriptionHelpFormatter
+    lin = sub.add_parser("lin", help="straight TCP line (paper Eq. 1-3)", epilog=EXAMPLES["lin"], formatter_class=fmt,
+                         description="LIN: the TCP moves on a straight line to the goal at the commanded speed.")
+    _common(lin, True)
+    circ = sub.add_parser("circ", help="TCP arc (paper Eq. 4-7)", epilog=EXAMPLES["circ"], formatter_class=fmt,
+                          description="CIRC: the TCP moves on an arc through an interim point or about a centre.")
+    _common(circ, True)
+    aux = circ.add_mutually_exclusive_group(required=True)
+    aux.add_argument("--interim", nargs=3, type=float, metavar=("AX", "AY", "AZ"),
+                     help="a point the arc passes through, m (offsets with --relative)")
+    aux.add_argument("--center", nargs=3, type=float, metavar=("CX", "CY", "CZ"),
+                     help="the arc's centre, m (offsets with --relative)")
+    ptp = sub.add_parser("ptp", help="joint-space motion planned by OMPL around obstacles", epilog=EXAMPLES["ptp"],
+                         formatter_class=fmt, description="PTP: a collision-free joint-space motion to joint values "
+                         "or to a TCP pose.")
+    ptp.add_argument("xyz", nargs="*", type=float, metavar="X Y Z",
+                     help="goal TCP position, m (base frame, or offsets with --relative); or use --joints")
+    ptp.add_argument("--joints", nargs="+", type=float, metavar="Q", help="joint goal, rad, planning-group order")
+    ptp.add_argument("--planner", default="", help="OMPL planner (default RRTConnect)")
+    ptp.add_argument("--planning-time", type=float, default=0.0, help="s, OMPL time limit (0 = planner default)")
+    _common(ptp, False)
+    program = sub.add_parser("program", help="run a YAML list of motions", epilog=EXAMPLES["program"],
+                             formatter_class=fmt, description="Run the motions of a YAML program one after another.")
+    program.add_argument("file", help="YAML program (a list of motions)")
+    return top
+
+
+def _check(args):
+    if args.motion in ("lin", "circ"):
+        args.xyz = [args.x, args.y, args.z]
+    if args.motion == "ptp":
+        if args.joints is not None and args.xyz:
+            raise UsageError("ptp takes either --joints or X Y Z, not both")
+        if args.joints is None and len(args.xyz) != 3:
+            raise UsageError(f"ptp needs --joints Q1 .. Qn or the goal position X Y Z (got {len(args.xyz)} numbers)")
+        if args.joints is not None and (args.rpy is not None or args.relative):
+            raise UsageError("--rpy and --relative are for a pose goal, not --joints")
+    values = [v for k in ("xyz", "joints", "rpy", "interim", "center") for v in (getattr(args, k, None) or [])]
+    values += [getattr(args, "speed", 0.0), args.velocity_scaling, args.acceleration_scaling]
+    if not all(map(math.isfinite, values)):
+        raise UsageError("every number must be finite")
+    for name in ("velocity_scaling", "acceleration_scaling"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise UsageError(f"--{name.replace('_', '-')} {getattr(args, name)} must be in (0, 1] (0 = 1)")
+    if getattr(args, "speed", 0.0) < 0:
+        raise UsageError(f"--speed {args.speed} must be >= 0 m/s")
+    return args
+
+
+def parse(argv):
+    """Parsed and checked arguments of one motion (raises SystemExit 2 with one line on a usage error)."""
+    p = parser()
+    args = p.parse_args(argv)
+    if args.motion != "program":
+        try:
+            _check(args)
+        except UsageError as exc:
+            sys.stderr.write(f"move {args.motion}: error: {exc} (see move {args.motion} --help)\n")
+            sys.exit(2)
+    return args
+
+
+def program_motions(path):
+    """(argparse Namespace, blend radius or None) of every motion of a YAML program (raises UsageError)."""
+    import yaml
+
+    try:
+        with open(path) as f:
+            items = yaml.safe_load(f)
+    except (OSError, yaml.YAMLError) as exc:
+        raise UsageError(f"program {path}: {exc}".replace("\n", " ")) from None
+    if not isinstance(items, list) or not items:
+        raise UsageError(f"program {path} must be a non-empty YAML list of motions")
+    motions = []
+    for k, item in enumerate(items, 1):
+        where = f"program {path} motion {k}"
+        if not isinstance(item, dict) or item.get("type") not in ("ptp", "lin", "circ"):
+            raise UsageError(f"{where}: needs type: ptp, lin or circ (got {item!r})")
+        item = dict(item)
+        argv, blend = [item.pop("type")], item.pop("blend_radius", None)
+        for key, value in item.items():
+            if key == "xyz":
+                argv += [str(v) for v in value]
+                continue
+            flag = "--" + str(key).replace("_", "-")
+            if value is True:
+                argv.append(flag)
+            elif value is not False:
+                argv += [flag] + [str(v) for v in (value if isinstance(value, list) else [value])]
+        try:
+            motions.append((_check(parser(RaisingParser).parse_args(argv)), blend))
+        except UsageError as exc:
+            raise UsageError(f"{where}: {exc}") from None
+    return motions
+
+
+def main(argv):
+    """Entry point of scripts/move; returns the exit status."""
+    args = parse(argv)
+    if args.motion == "program":
+        try:
+            motions = program_motions(args.file)
+        except UsageError as exc:
+            sys.stderr.write(f"move: error: {exc}\n")
+            return 2
+    else:
+        motions = [(args, None)]
+    from industrial_motion.ros.move_run import MoveRunner  # rospy and the messages: only now
+
+    runner = MoveRunner()
+    if not runner.connect():
+        return 1
+    for k, (motion, blend) in enumerate(motions, 1):
+        if len(motions) > 1:
+            note = f"; blend_radius {blend} m ignored: each motion stops at its goal" if blend else ""
+            print(f"== motion {k}/{len(motions)}: {motion.motion}{note}", flush=True)
+        status = runner.run(motion)
+        if status != 0:
+            return status
+    return 0

@@ -1,0 +1,209 @@
+"""The ROS side of the ``move`` tool (``industrial_motion.ros.move_cli`` parses): one PlanMotion request,
+the FollowJointTrajectory goal, the recorded joint_states and the measured TCP path error.
+
+The request carries relative goals and kept orientations as PlanMotion's ``relative_position`` /
+``keep_orientation``, so nothing geometric is computed before the plan is asked for; the robot model
+and the kinematics are imported and built in a thread while the motion runs (needed only for the
+path error afterwards).
+"""
+import sys
+import threading
+
+import rospy
+from sensor_msgs.msg import JointState
+
+from industrial_motion.errors import FollowJointTrajectoryErrorCode, MoveItErrorCode
+from industrial_motion.ros.move_cli import PLANNER_SERVICE, RECORD_TAIL, STACK_WAIT_TIMEOUT, USAGE_CODES
+from industrial_motion.ros.names import DEFAULT_ACTION_NS
+from industrial_motion.srv import PlanMotion, PlanMotionRequest
+
+PLAN_NAMES = {v: k for k, v in vars(MoveItErrorCode).items() if isinstance(v, int)}
+RESULT_NAMES = {v: k for k, v in vars(FollowJointTrajectoryErrorCode).items() if isinstance(v, int)}
+#: Most vertices of the planned TCP path the executed path is compared with (PTP, or a CIRC in a link frame).
+MAX_POLYLINE_VERTICES = 400
+
+
+def quaternion_from_rpy(roll, pitch, yaw):
+    """(x, y, z, w) of URDF rpy (fixed axes X, Y, Z: R = Rz(yaw) Ry(pitch) Rx(roll)), without scipy."""
+    import math
+
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+def plan_request(args):
+    """PlanMotionRequest of parsed ``move`` arguments (start state: the current joint_states)."""
+    req = PlanMotionRequest()
+    req.motion_type = {"ptp": req.PTP, "lin": req.LIN, "circ": req.CIRC}[args.motion]
+    if getattr(args, "joints", None) is not None:
+        req.goal_joint_positions = args.joints
+    else:
+        req.goal_pose.header.frame_id = args.frame
+        p = req.goal_pose.pose
+        p.position.x, p.position.y, p.position.z = args.xyz
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quaternion_from_rpy(*(args.rpy or (0, 0, 0)))
+        req.relative_position = args.relative
+        req.keep_orientation = args.rpy is None
+    if args.motion == "circ":
+        interim = args.interim is not None
+        req.circ_aux_mode = req.AUX_INTERIM if interim else req.AUX_CENTER
+        req.circ_aux_point.x, req.circ_aux_point.y, req.circ_aux_point.z = args.interim if interim else args.center
+    req.tcp_speed = getattr(args, "speed", 0.0)
+    req.velocity_scaling = args.velocity_scaling
+    req.acceleration_scaling = args.acceleration_scaling
+    req.planner_id = getattr(args, "planner", "")
+    req.planning_time = getattr(args, "planning_time", 0.0)
+    return req
+
+
+class _Analysis(threading.Thread):
+    """Imports numpy + the kinematics and builds the robot model while the motion runs."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.model = None
+        self.error = None
+
+    def run(self):
+        try:
+            from industrial_motion.ros.params import robot_from_params
+            self.model = robot_from_params()
+            import industrial_motion.planning.tcp_deviation  # noqa: F401  (imported here, off the critical path)
+        except Exception as exc:  # reported with the path error, never hides the motion's result
+            self.error = exc
+
+
+class MoveRunner:
+    """One ROS node for every motion of a ``move`` invocation."""
+
+    def __init__(self):
+        self._plan = None
+
+    @staticmethod
+    def connect():
+        """Start the node; False (after one line) when no ROS master answers (init_node would wait forever)."""
+        import rosgraph
+
+        if not rosgraph.is_master_online():
+            print(f"move: no ROS master at {rosgraph.get_master_uri()}: start the stack first "
+                  f"(roslaunch industrial_motion bringup.launch)")
+            return False
+        rospy.init_node("move", anonymous=True)
+        return True
+
+    def _planner(self):
+        if self._plan is None:
+            try:
+                rospy.wait_for_service(PLANNER_SERVICE, timeout=STACK_WAIT_TIMEOUT)
+            except rospy.ROSException:
+                return None
+            self._plan = rospy.ServiceProxy(PLANNER_SERVICE, PlanMotion, persistent=True)
+        return self._plan
+
+    def run(self, args):
+        """Plan and execute one motion; returns the exit status (0, 1 or 2)."""
+        analysis = _Analysis()
+        analysis.start()
+        plan = self._planner()
+        if plan is None:
+            print(f"move: {PLANNER_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
+            return 1
+        res = plan(plan_request(args))
+        name = PLAN_NAMES.get(res.error_code, "?")
+        if res.error_code in USAGE_CODES:
+            sys.stderr.write(f"move: error: {name} ({res.error_code}): {res.error_message}\n")
+            return 2
+        if res.error_code != MoveItErrorCode.SUCCESS:
+            print(f"plan: {name} ({res.error_code}): {res.error_message}")
+            return 1
+        print(f"plan: SUCCESS, {res.trajectory_points} points, duration {res.trajectory_duration:.3f} s, "
+              f"path {res.path_length * 1e3:.1f} mm, peak TCP speed {res.max_tcp_speed:.3f} m/s, "
+              f"planning time {res.planning_time * 1e3:.1f} ms ({res.error_message})")
+        for line in res.warnings:
+            print(f"warning: {line}")
+        if args.plan_only or res.trajectory_points < 2:
+            return 0
+        return self._execute(args, res, analysis)
+
+    def _execute(self, args, res, analysis):
+        import actionlib
+        from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
+
+        client = actionlib.SimpleActionClient(DEFAULT_ACTION_NS, FollowJointTrajectoryAction)
+        if not client.wait_for_server(rospy.Duration(STACK_WAIT_TIMEOUT)):
+            print(f"result: {DEFAULT_ACTION_NS} not available within {STACK_WAIT_TIMEOUT:g} s")
+            return 1
+        recorder = _Recorder(res.trajectory.joint_names)
+        t_send = rospy.get_time()
+        client.send_goal(FollowJointTrajectoryGoal(trajectory=res.trajectory))
+        if not client.wait_for_result(rospy.Duration(args.timeout)):
+            print(f"result: no result within {args.timeout:g} s")
+            return 1
+        t_done = rospy.get_time()
+        rospy.sleep(RECORD_TAIL)
+        q_recorded = recorder.stop()
+        result = client.get_result()
+        print(f"result: {RESULT_NAMES.get(result.error_code, '?')} ({result.error_code}) {result.error_string}")
+        print(f"duration: {t_done - t_send:.3f} s executed (planned {res.trajectory_duration:.3f} s)")
+        analysis.join()
+        if analysis.model is None:
+            print(f"path error: not measured (robot model: {analysis.error})")
+        else:
+            print_path_error(args, res, analysis.model, q_recorded)
+        return 0 if result.error_code == FollowJointTrajectoryErrorCode.SUCCESSFUL else 1
+
+
+class _Recorder:
+    """joint_states (in trajectory joint order) from now until :meth:`stop`."""
+
+    def __init__(self, joint_names):
+        from industrial_motion.ros.conversions import ordered_positions
+
+        self._names, self._order = list(joint_names), ordered_positions
+        self._lock = threading.Lock()
+        self._rows = []
+        self._sub = rospy.Subscriber("joint_states", JointState, self._on_state, queue_size=100)
+
+    def _on_state(self, msg):
+        q, _ = self._order(msg, self._names)
+        with self._lock:
+            self._rows.append(q)
+
+    def stop(self):
+        import numpy as np
+
+        self._sub.unregister()
+        with self._lock:
+            return np.array(self._rows)
+
+
+def print_path_error(args, res, model, q_recorded):
+    """Print the executed TCP path's distance from the ideal line / arc (PTP: the planned TCP path) and the
+    final pose error, from the FK of the recorded joint states."""
+    import numpy as np
+    from industrial_motion.planning.cartesian import LineSegment, circle_about_centre, circle_through
+    from industrial_motion.planning.tcp_deviation import polyline_distance, tcp_deviation
+    from industrial_motion.ros.conversions import matrix_from_pose
+
+    poses = res.cartesian_path.poses
+    base_M_start, base_M_goal = matrix_from_pose(poses[0]), matrix_from_pose(poses[-1])
+    p0, p1 = base_M_start[:3, 3], base_M_goal[:3, 3]
+    in_base = args.frame in ("", model.base_link)
+    if args.motion == "lin":
+        distance, ideal = LineSegment(p0, p1, float(np.linalg.norm(p1 - p0))).distance, "line"
+    elif args.motion == "circ" and in_base:
+        aux = np.asarray(args.interim if args.interim is not None else args.center) + (p0 if args.relative else 0.0)
+        arc = circle_through(p0, aux, p1) if args.interim is not None else circle_about_centre(p0, aux, p1)
+        distance, ideal = arc.distance, "arc"
+    else:
+        step = max(1, len(poses) // MAX_POLYLINE_VERTICES)
+        vertices = np.array([[p.position.x, p.position.y, p.position.z] for p in poses[::step] + [poses[-1]]])
+        distance, ideal = (lambda pts: polyline_distance(pts, vertices)), "planned TCP path"
+    dev = tcp_deviation(model, q_recorded, distance, base_M_goal)
+    print(f"path error: max {dev.max * 1e3:.3f} mm, mean {dev.mean * 1e3:.3f} mm from the {ideal} "
+          f"({dev.samples} joint states)")
+    print(f"final pose error: {dev.final_position_error * 1e3:.3f} mm, "
+          f"{np.rad2deg(dev.final_orientation_error):.4f} deg")

@@ -1,0 +1,103 @@
+"""`move` usage errors: one line on stderr, nothing on stdout, exit status 2, without a ROS master
+(ROS_MASTER_URI points at a port nothing listens on: a usage error never connects). --help shows
+per-motion usage with examples and every option has help text."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from industrial_motion.ros.move_cli import parser
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MOVE = os.path.join(REPO, "scripts", "move")
+#: s, one `move` process (Python start-up on a loaded machine).
+RUN_TIMEOUT = 60.0
+
+
+def move(*args, tmp_env=None):
+    env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:1")
+    proc = subprocess.run([sys.executable, MOVE, *args], capture_output=True, text=True, timeout=RUN_TIMEOUT, env=env)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture
+def program(tmp_path):
+    def write(text):
+        path = tmp_path / "program.yaml"
+        path.write_text(text)
+        return str(path)
+    return write
+
+
+@pytest.mark.parametrize("args, words", [
+    ((), "the following arguments are required"),
+    (("jog",), "invalid choice: 'jog'"),
+    (("lin", "0.1", "0.2"), "required: z"),
+    (("lin", "a", "0", "0"), "argument x: invalid float value: 'a'"),
+    (("lin", "0", "0", "nan"), "every number must be finite"),
+    (("lin", "0", "0", "0", "--speed", "-1"), "--speed -1.0 must be >= 0"),
+    (("lin", "0", "0", "0", "--velocity-scaling", "2"), "--velocity-scaling 2.0 must be in (0, 1]"),
+    (("lin", "0", "0", "0", "--rpy", "0", "0"), "argument --rpy: expected 3 arguments"),
+    (("circ", "0", "0", "0"), "one of the arguments --interim --center is required"),
+    (("circ", "0", "0", "0", "--interim", "1", "0", "0", "--center", "0", "1", "0"), "not allowed with argument"),
+    (("ptp",), "ptp needs --joints Q1 .. Qn or the goal position X Y Z (got 0 numbers)"),
+    (("ptp", "0.1", "0.2"), "(got 2 numbers)"),
+    (("ptp", "0.4", "0", "0.6", "--joints", "0", "0"), "either --joints or X Y Z, not both"),
+    (("ptp", "--joints", "0", "0", "0", "0", "0", "0", "--relative"), "--rpy and --relative are for a pose goal"),
+    (("lin", "0", "0", "0", "--fast"), "unrecognized arguments: --fast"),
+    (("program", "/nonexistent/program.yaml"), "No such file or directory"),
+])
+def test_a_wrong_invocation_is_one_line_and_exit_status_2(args, words):
+    code, out, err = move(*args)
+    assert code == 2, (out, err)
+    assert out == ""
+    assert len(err.splitlines()) == 1, err
+    assert words in err
+
+
+@pytest.mark.parametrize("text, words", [
+    ("{type: lin}\n", "must be a non-empty YAML list of motions"),
+    ("- {type: ptp, joints: [0, 0, 0, 0, 0.5, 0]}\n- {type: jog}\n", "motion 2: needs type: ptp, lin or circ"),
+    ("- {type: lin, xyz: [0, 0.1]}\n", "motion 1: the following arguments are required: z"),
+    ("- {type: circ, xyz: [0, 0, 0.1], relative: true}\n", "motion 1: one of the arguments --interim --center"),
+    ("- {type: lin, xyz: [0, 0, 0.1], sped: 0.2}\n", "motion 1: unrecognized arguments: --sped 0.2"),
+    ("- [1, 2\n", "program"),
+])
+def test_a_wrong_program_is_one_line_naming_the_motion_and_exit_status_2(program, text, words):
+    code, out, err = move("program", program(text))
+    assert code == 2, (out, err)
+    assert len(err.splitlines()) == 1, err
+    assert words in err
+
+
+def test_the_shipped_program_parses():
+    from industrial_motion.ros.move_cli import program_motions
+
+    motions = program_motions(os.path.join(REPO, "config", "programs", "square.yaml"))
+    assert [m.motion for m, _ in motions] == ["ptp", "lin", "lin", "lin", "circ"]
+    assert [b for _, b in motions] == [None, 0.02, 0.02, None, None]
+    assert motions[4][0].interim == [0.0, -0.05, 0.05] and motions[4][0].relative
+
+
+def test_without_a_master_a_valid_motion_says_so_in_one_line_and_exits_1():
+    code, out, err = move("lin", "0", "0.1", "0", "--relative")
+    assert code == 1, (out, err)
+    assert out.splitlines() == ["move: no ROS master at http://127.0.0.1:1: start the stack first "
+                                "(roslaunch industrial_motion bringup.launch)"]
+
+
+@pytest.mark.parametrize("motion", ["", "lin", "circ", "ptp", "program"])
+def test_help_shows_usage_with_examples(motion):
+    code, out, _ = move(*([motion] if motion else []), "--help")
+    assert code == 0
+    assert out.startswith(f"usage: move {motion}".rstrip())
+    assert "example" in out
+
+
+def test_every_option_has_help_text():
+    top = parser()
+    subs = top._subparsers._group_actions[0].choices
+    for name, p in [("move", top)] + [(f"move {k}", v) for k, v in subs.items()]:
+        for action in p._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
