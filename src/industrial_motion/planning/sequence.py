@@ -11,7 +11,7 @@ larger than either neighbouring path allows is :class:`BlendRadiusTooLarge` nami
 Planning (:class:`SequencePlanner`) goes item by item along the motion: the part of each item outside the
 blend spheres, then the blend, each solved by IK on the branch of the configuration where it starts
 (``joint_path``: one branch, 0.01 mm path tolerance, joint limits, singularities, collisions). The pieces
-between two stops form one joint path, timed once (``timing.topp.time_parameterize``) under the joint limits and
+between two stops form one joint path, timed once (``timing.parameterize.time_parameterize``) under the joint limits and
 a TCP speed limit per piece (:class:`PieceSpeedConstraint`), so a blend is slowed only by its curvature and the
 limits. :mod:`industrial_motion.planning.sequence_check` measures the guarantees on the 1 kHz result.
 
@@ -35,7 +35,7 @@ from industrial_motion.planning.joint_path import BranchChange, PathInCollision,
 from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.timing.grid import point_speed_cap
-from industrial_motion.timing.topp import time_parameterize
+from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import JointTrajectory, TrajectorySamples, sample_at_period
 
 #: Joint step of the PTP polyline search for its sphere crossings, rad.
