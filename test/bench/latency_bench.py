@@ -89,14 +89,18 @@ def main():
         first_motion, first_measured = [], []
         for i in range(args.repeat):
             target = home + (0.2 if i % 2 == 0 else 0.0)
-            c0 = fx.cycle_now()
+            # Chunks address stream cycles; the hardware plays row c at c + its cycle offset and
+            # reports, per trajectory, the cycle asked for and the cycle played (started_*).
+            c0 = fx.cycle_now() - fx.status.cycle_offset
             t_send = rospy.get_time()
             fx.client.send_goal(joint_goal(target, 0.4))
             fx.client.wait_for_result(rospy.Duration(5))
-            cycles, _, v, _ = fx.stream.played(c0, fx.cycle_now())
-            moving = cycles[np.any(np.abs(v) > 1e-9, axis=1)]
+            cycles, _, v, ids = fx.stream.played(c0, fx.cycle_now())
+            k = int(np.argmax(np.any(np.abs(v) > 1e-9, axis=1)))
             st = fx.status
-            t_move = st.header.stamp.to_sec() + (moving[0] - st.cycle) * st.period
+            i_start = list(st.started_trajectory_ids).index(ids[k])
+            played = cycles[k] + st.started_cycles[i_start] - st.started_first_cycles[i_start]
+            t_move = st.header.stamp.to_sec() + (played - st.cycle) * st.period
             first_motion.append((t_move - t_send) * 1e3)
             t, _, qd = fx.joints.since(t_send)
             first_measured.append((t[np.argmax(np.any(np.abs(qd) > MEASURED_MOTION_VELOCITY, axis=1))] - t_send) * 1e3)
@@ -177,6 +181,10 @@ def main():
             print(f"{'  of which planning inside the node [ms]':46s} {stats(inside[label])}")
             if label == "LIN":
                 print(f"{'  LIN round trip, persistent connection [ms]':46s} {stats(persistent_rt)}")
+        st = fx.status
+        print(f"{'delivery margin of chunks [cycles]':46s} min {st.delivery_margin_min}, last "
+              f"{st.delivery_margin_last} (hardware/status; < 0: arrived late, a start from rest delayed)")
+        print(f"{'cycle offset of the hardware [cycles]':46s} {st.cycle_offset} (sum of the delayed starts)")
         print(f"{'CPU while moving [% of one core]':46s} over {elapsed:.1f} s, resolution "
               f"{100.0 / tick / elapsed:.2f} %")
         for node, value in cpu.items():

@@ -23,7 +23,20 @@ MEASURED_ACCELERATION_TOLERANCE = 0.15
 #: s, measured joint accelerations are velocity differences over this window (joint_states at 500 Hz).
 ACCELERATION_WINDOW = 0.01
 
+#: s, generous bound of every wait on an event (the event itself ends the wait).
+EVENT_TIMEOUT = 20.0
+
 fixture = None
+
+
+def wait_for(predicate, timeout=EVENT_TIMEOUT):
+    """Poll ``predicate`` every 5 ms until it holds; False after ``timeout`` s."""
+    deadline = rospy.get_time() + timeout
+    while not predicate():
+        if rospy.is_shutdown() or rospy.get_time() > deadline:
+            return False
+        rospy.sleep(0.005)
+    return True
 
 
 class HardwareStop(unittest.TestCase):
@@ -38,21 +51,21 @@ class HardwareStop(unittest.TestCase):
                                                        time_from_start=rospy.Duration(2.0))]
         underruns_before = fixture.status.underrun_count
         fixture.client.send_goal(goal)
-        rospy.sleep(0.8)
-        _, _, qd_kill = fixture.joints.latest()
-        self.assertGreater(np.max(np.abs(qd_kill)), 0.3, "not moving when killed")
+        # Kill at speed: once a joint moves faster than 0.3 rad/s (mid-motion of the 2 s goal).
+        self.assertTrue(wait_for(lambda: np.max(np.abs(fixture.joints.latest()[2])) > 0.3), "never moving")
         master = rosgraph.Master("/hardware_stop_test")
         uri = master.lookupNode("/trajectory_server")
         _, _, pid = xmlrpc.client.ServerProxy(uri).getPid("/hardware_stop_test")
         t_kill = rospy.get_time()
         os.kill(pid, signal.SIGKILL)
-        rospy.sleep(2.0)
+        self.assertTrue(wait_for(lambda: fixture.status.underrun_count == underruns_before + 1
+                                 and not fixture.status.moving), "no underrun stop")
+        self.assertTrue(fixture.wait_at_rest(), "not at rest after the underrun stop")
         t, q, qd = fixture.joints.since(t_kill)
         status = fixture.status
         self.assertTrue(status.underrun)
         self.assertEqual(status.underrun_count, underruns_before + 1)
         self.assertFalse(status.moving)
-        self.assertLess(np.max(np.abs(qd[-50:])), 1e-3, "not at rest 2 s after the kill")
         # The setpoints already queued (lookahead) are played first, then the underrun stop.
         # joint_states repeats a state when the sim cycle thread was descheduled: one sample per stamp.
         t, first = np.unique(t, return_index=True)

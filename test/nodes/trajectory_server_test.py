@@ -47,6 +47,33 @@ def goal_of(names, points, stamp=None):
     return g
 
 
+#: s, generous bound of every wait on an event (the event itself ends the wait).
+EVENT_TIMEOUT = 20.0
+
+
+def wait_for(predicate, timeout=EVENT_TIMEOUT):
+    """Poll ``predicate`` every 5 ms until it holds; False after ``timeout`` s."""
+    deadline = rospy.get_time() + timeout
+    while not predicate():
+        if rospy.is_shutdown() or rospy.get_time() > deadline:
+            return False
+        rospy.sleep(0.005)
+    return True
+
+
+def stream_now():
+    """Current cycle of the setpoint stream: the bus cycle minus the hardware's cycle offset (rows of
+    a chunk are played at first_cycle + cycle_offset)."""
+    return fixture.cycle_now() - fixture.status.cycle_offset
+
+
+def played_offset(trajectory_id):
+    """Bus cycle - stream cycle at which the hardware played the trajectory (HardwareStatus.started_*)."""
+    status = fixture.status
+    i = list(status.started_trajectory_ids).index(trajectory_id)
+    return status.started_cycles[i] - status.started_first_cycles[i]
+
+
 class TrajectoryServer(unittest.TestCase):
 
     def new_client(self):
@@ -124,7 +151,7 @@ class TrajectoryServer(unittest.TestCase):
         first = self.new_client()
         a = np.array(START)
         b = a + [1.0, 0.4, -0.3, 0.5, -0.3, 0.6]
-        c0 = fixture.cycle_now()
+        c0 = stream_now()
         first.send_goal(goal_of(names, [point(0.8, 0.5 * (a + b)), point(1.6, b)]))
         rospy.sleep(0.6)
         target = a + [-0.4, 0.2, 0.1, -0.5, 0.2, -0.4]
@@ -134,19 +161,20 @@ class TrajectoryServer(unittest.TestCase):
         self.assertTrue(first.wait_for_result(rospy.Duration(1.0)))
         self.assertEqual(first.get_state(), GoalStatus.PREEMPTED)
         self.assertTrue(fixture.wait_at_rest())
-        self.assert_stream_within_limits(c0, fixture.cycle_now())
+        self.assert_stream_within_limits(c0, stream_now())
         np.testing.assert_allclose(fixture.q(), target, atol=1e-3)
 
     def test_future_stamp_delays_the_start(self):
         self.go_to(START)
         names = fixture.model.joint_names
         stamp = rospy.Time.from_sec(rospy.get_time() + 0.5)
-        c0 = fixture.cycle_now()
+        c0 = stream_now()
         goal = goal_of(names, [point(0.0, START), point(1.0, np.add(START, 0.3))], stamp=stamp)
         state, result = self.run_goal(goal)
         self.assertEqual(state, GoalStatus.SUCCEEDED, result.error_string)
-        cycles, p, v, ids = fixture.stream.played(c0, fixture.cycle_now())
-        first_move = cycles[np.argmax(np.any(np.abs(v) > 1e-9, axis=1))]
+        cycles, p, v, ids = fixture.stream.played(c0, stream_now())
+        k = np.argmax(np.any(np.abs(v) > 1e-9, axis=1))
+        first_move = cycles[k] + played_offset(ids[k])  # the bus cycle the hardware played it at
         t_first = fixture.status.header.stamp.to_sec() + (first_move - fixture.status.cycle) * fixture.stream.period
         rospy.loginfo("first moving setpoint %.4f s after the stamp", t_first - stamp.to_sec())
         self.assertAlmostEqual(t_first, stamp.to_sec(), delta=0.003)
@@ -160,7 +188,7 @@ class TrajectoryServer(unittest.TestCase):
         goal[:3, 3] += [0.0, 0.2, -0.1]
         res = plan(fixture.lin_request(goal, 0.5, execute=False))
         self.assertEqual(res.error_code, MoveItErrorCode.SUCCESS, res.error_message)
-        c0 = fixture.cycle_now()
+        c0 = stream_now()
         t0 = rospy.get_time()
         fixture.client.send_goal(FollowJointTrajectoryGoal(trajectory=res.trajectory))
         rospy.sleep(0.45 * res.trajectory_duration)
@@ -175,13 +203,13 @@ class TrajectoryServer(unittest.TestCase):
                       dev.max * 1e3, dev.final_position_error * 1e3)
         self.assertLess(dev.max, CANCEL_LINE_TOLERANCE)
         self.assertGreater(dev.final_position_error, 0.02)  # stopped before the end
-        self.assert_stream_within_limits(c0, fixture.cycle_now())
+        self.assert_stream_within_limits(c0, stream_now())
 
     def test_empty_trajectory_stops_the_motion_and_succeeds(self):
         self.go_to(START)
         names = fixture.model.joint_names
         first = self.new_client()
-        c0 = fixture.cycle_now()
+        c0 = stream_now()
         first.send_goal(goal_of(names, [point(1.5, np.add(START, [1.0, 0, 0, 0, 0, 0]), [0.0] * 6)]))
         rospy.sleep(0.5)
         state, result = self.run_goal(goal_of([], []))
@@ -190,37 +218,39 @@ class TrajectoryServer(unittest.TestCase):
         self.assertEqual(first.get_state(), GoalStatus.PREEMPTED)
         self.assertTrue(fixture.wait_at_rest())
         self.assertLess(fixture.q()[0], START[0] + 0.95)
-        self.assert_stream_within_limits(c0, fixture.cycle_now())
+        self.assert_stream_within_limits(c0, stream_now())
 
     # ------------------------------------------------------------------ speed scaling
     def test_speed_scaling_slows_the_running_trajectory_without_a_velocity_jump(self):
         self.go_to(START)
         names = fixture.model.joint_names
         pub = rospy.Publisher("trajectory_server/speed_scaling", Float64, queue_size=1, latch=True)
-        c0 = fixture.cycle_now()
-        t0 = rospy.get_time()
+        self.assertTrue(wait_for(lambda: pub.get_num_connections() > 0), "speed_scaling not connected")
+        c0 = stream_now()
         fixture.client.send_goal(goal_of(names, [point(1.0, np.add(START, [0.8, 0.3, 0, 0, 0, 0]), [0.0] * 6)]))
-        rospy.sleep(0.3)
+        # Slow down once the motion is under way (joint_1 faster than 0.2 rad/s).
+        self.assertTrue(wait_for(lambda: abs(fixture.joints.latest()[2][0]) > 0.2), "never moving")
         pub.publish(Float64(0.4))
         self.assertTrue(fixture.client.wait_for_result(rospy.Duration(10)))
-        elapsed = rospy.get_time() - t0
         pub.publish(Float64(1.0))
-        rospy.sleep(0.1)
         self.assertEqual(fixture.client.get_state(), GoalStatus.SUCCEEDED)
-        rospy.loginfo("1.0 s trajectory at speed scaling 0.4 after 0.3 s took %.3f s", elapsed)
-        self.assertGreater(elapsed, 1.0 + 0.5)
-        self.assert_stream_within_limits(c0, fixture.cycle_now())
+        cycles, p, v, _ = self.assert_stream_within_limits(c0, stream_now())
+        moving = cycles[np.any(np.abs(v) > 1e-9, axis=1)]
+        duration = (moving[-1] - moving[0] + 1) * fixture.stream.period
+        rospy.loginfo("1.0 s trajectory slowed to speed scaling 0.4 mid-motion played in %.3f s", duration)
+        # Slowed after at most half the motion (joint_1 peaks at 1.5 rad/s at 0.5 s): >= 0.5 + 0.5 / 0.4 s.
+        self.assertGreater(duration, 1.5)
 
     # ------------------------------------------------------------------ topics
     def test_command_topic_moves_without_an_action_and_feedback_is_published_for_goals(self):
         self.go_to(START)
         names = fixture.model.joint_names
         pub = rospy.Publisher("trajectory_server/command", JointTrajectory, queue_size=1)
-        rospy.sleep(0.5)  # connection
+        self.assertTrue(wait_for(lambda: pub.get_num_connections() > 0), "command not connected")
         target = np.add(START, [0.2, -0.1, 0.1, 0.0, 0.1, -0.2])
         msg = JointTrajectory(joint_names=list(names), points=[point(0.8, target)])
         pub.publish(msg)
-        rospy.sleep(1.2)
+        self.assertTrue(wait_for(lambda: np.max(np.abs(fixture.q() - target)) < 1e-3), "target not reached")
         self.assertTrue(fixture.wait_at_rest())
         np.testing.assert_allclose(fixture.q(), target, atol=1e-3)
         feedback = []

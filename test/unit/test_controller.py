@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from industrial_motion.model.limits import JointLimits
-from industrial_motion.execution.executor import (ControllerConfig, GoalPoint, GoalStatus, JointToleranceSpec,
-                                          TrajectoryExecutor, TrajectoryGoal)
+from industrial_motion.execution.config import ControllerConfig
+from industrial_motion.execution.executor import TrajectoryExecutor
+from industrial_motion.execution.goal import GoalPoint, GoalStatus, JointToleranceSpec, TrajectoryGoal
+from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
 
@@ -50,19 +52,29 @@ class Runner:
         self.chunks = []
         self.outcomes = []
         self.actual_offset = np.zeros(3)
+        self.requested = {}  # trajectory id -> first cycle of its first chunk (the hardware's report)
         self.flush()  # the node sends the initial hold chunk at start-up
 
     def step(self, m=1):
         for _ in range(m):
             self.flush()
+            self.report_starts()
             p, v, _ = self.ex.desired(self.cycle)
             self.ex.update(self.cycle, p + self.actual_offset, v)
             self.outcomes += self.ex.take_outcomes()
             self.cycle += 1
 
+    def report_starts(self):
+        """An on-time hardware: row 0 of each trajectory plays at the cycle asked for."""
+        for tid, first in list(self.requested.items()):
+            if first <= self.cycle:
+                self.ex.note_start(tid, first, first)
+                del self.requested[tid]
+
     def flush(self):
         rows = self.ex.setpoint_rows(self.cycle)
         if rows is not None:
+            self.requested.setdefault(rows.trajectory_id, rows.first_cycle)
             self.chunks.append(rows)
             for c in [c for c in self.stream if c >= rows.first_cycle]:
                 del self.stream[c]
@@ -72,6 +84,52 @@ class Runner:
     def played(self, c0, c1):
         rows = [self.stream[c] for c in range(c0, c1)]
         return tuple(np.array([r[i] for r in rows]) for i in range(3))
+
+
+class BufferedRunner:
+    """The executor on the real SetpointBuffer: chunks reach the buffer ``transport(k)`` cycles after
+    the k-th was made, in order (the ROS transport), the buffer plays one row per cycle, the drive follows the
+    played setpoint exactly, and the hardware's report (HardwareStatus.started_*, delivery margin)
+    reaches the executor ``report_delay`` cycles late."""
+
+    def __init__(self, transport, report_delay=10, q0=np.zeros(3), config=CONFIG):
+        self.ex = TrajectoryExecutor(NAMES, LIMITS, config, 0, q0)
+        self.buffer = SetpointBuffer(NAMES, PERIOD, LIMITS.max_acceleration)
+        self.transport, self.report_delay = transport, report_delay
+        self.cycle, self.sent, self.in_transit, self.reports = 0, 0, [], []
+        self.played, self.outcomes = [], []
+        self.q, self.qd = q0.copy(), np.zeros(3)
+
+    def send(self):
+        rows = self.ex.setpoint_rows(self.cycle)
+        if rows is not None:
+            # One TCP connection: a chunk never overtakes the one before it.
+            due = max([self.cycle + self.transport(self.sent)] + [d for d, _ in self.in_transit])
+            self.in_transit.append((due, rows))
+            self.sent += 1
+
+    def step(self, m=1):
+        for _ in range(m):
+            self.send()
+            for due, rows in [x for x in self.in_transit if x[0] <= self.cycle]:
+                self.buffer.write_chunk(rows.first_cycle, rows.positions, rows.velocities, rows.trajectory_id)
+                self.in_transit.remove((due, rows))
+            sp = self.buffer.next_setpoint(self.cycle, self.q, self.qd)
+            self.q, self.qd = sp.position, sp.velocity
+            self.played.append(sp)
+            self.reports.append((self.cycle, self.buffer.status_fields()))
+            while self.reports and self.reports[0][0] + self.report_delay <= self.cycle:
+                status_cycle, status = self.reports.pop(0)
+                for start in zip(status["started_trajectory_ids"], status["started_first_cycles"],
+                                 status["started_cycles"]):
+                    self.ex.note_start(*start)
+                self.ex.note_cycle_offset(status_cycle, status["cycle_offset"])
+            self.ex.update(self.cycle, self.q, self.qd)
+            self.outcomes += self.ex.take_outcomes()
+            self.cycle += 1
+
+    def played_arrays(self):
+        return np.array([sp.position for sp in self.played]), np.array([sp.velocity for sp in self.played])
 
 
 def assert_continuous_within_limits(p, v, a):
@@ -343,13 +401,15 @@ def test_speed_scaling_outside_zero_one_is_rejected():
 def test_setpoints_are_streamed_in_chunks_with_a_lookahead():
     run = Runner()
     run.ex.submit(quintic_goal([1.0, 0, 0], T=2.0), run.cycle)
-    run.step(2000)
+    queued = []
+    for _ in range(2000):
+        run.step()
+        queued.append(max(run.stream) - run.cycle)  # rows queued from the next cycle to play on
     sizes = [c.positions.shape[0] for c in run.chunks]
     assert len(run.chunks) <= 2000 / CONFIG.chunk_cycles + 3
     assert min(sizes[1:]) >= CONFIG.chunk_cycles
-    # Queued ahead at every cycle: never less than lookahead - chunk_duration.
-    for c in range(100, 2000, 37):
-        assert max(k for k in run.stream) >= c
+    # Queued ahead at every cycle: a refill comes once less than lookahead - chunk_duration is queued.
+    assert min(queued) >= CONFIG.lookahead_cycles - CONFIG.chunk_cycles - 1
 
 
 def test_reset_holds_the_given_position():
@@ -421,3 +481,107 @@ def test_controller_config_rejects_a_field_outside_its_range_naming_it(field, va
     with pytest.raises(InvalidInput) as err:
         ControllerConfig(**{field: value})
     assert field in str(err.value) and str(value) in str(err.value) and bound in str(err.value)
+
+
+# ---------------------------------------------------------------------------- one time base
+@pytest.mark.parametrize("late_cycles", [60, 94, 150, 400])
+def test_a_late_first_chunk_delays_the_start_and_the_goal_succeeds(late_cycles):
+    # j1 peaks at 1.875 * 0.64 = 1.2 rad/s. The first chunk of the goal arrives late_cycles after it
+    # was made: the buffer delays the start from rest; the executor learns the start from the
+    # hardware's report and checks the path tolerance against what was played, not its own timeline.
+    run = BufferedRunner(transport=lambda k: late_cycles if k == 1 else 3)
+    run.step(20)
+    run.ex.submit(quintic_goal([0.64, 0.2, -0.1], T=1.0), run.cycle)
+    run.step(1000 + late_cycles + 700)
+    assert [(o.status, o.error_code) for o in run.outcomes] == [(GoalStatus.SUCCEEDED, Code.SUCCESSFUL)]
+    assert run.buffer.late_chunks >= 1
+    p, v = run.played_arrays()
+    # No skipped row, no step: every played velocity step within the acceleration limit.
+    assert np.all(np.abs(np.diff(v, axis=0)) <= LIMITS.max_acceleration * TOL * PERIOD + 1e-12)
+    np.testing.assert_allclose(p[-1], [0.64, 0.2, -0.1], atol=1e-12)
+
+
+def test_a_late_replacement_from_rest_after_a_delayed_goal_keeps_the_time_base():
+    # Two goals in a row, each first chunk late: offsets add up, both succeed.
+    late = {1: 120, 3: 80}
+    run = BufferedRunner(transport=lambda k: late.get(k, 3))
+    run.step(10)
+    run.ex.submit(quintic_goal([0.64, 0.0, 0.0], T=1.0), run.cycle)
+    run.step(1500)
+    run.ex.submit(quintic_goal([-0.64, 0.0, 0.0], T=1.0, q0=np.array([0.64, 0.0, 0.0])), run.cycle)
+    run.step(1500)
+    assert [o.status for o in run.outcomes] == [GoalStatus.SUCCEEDED, GoalStatus.SUCCEEDED]
+    np.testing.assert_allclose(run.played[-1].position, 0.0, atol=1e-12)
+
+
+def large_goal(k=20000, duration=20.0, q0=np.zeros(3), first=0.5):
+    """k points of a smooth 1-cosine motion over ``duration`` s from ``first`` s on (positions,
+    velocities, accelerations); the bridge to the first point takes ``first`` s."""
+    t = np.linspace(0.0, duration, k)
+    w = 2 * np.pi / duration
+    amp = np.array([0.5, 0.25, 0.1])
+    p = q0 + np.outer(0.5 * (1 - np.cos(w * t)), amp)
+    v = np.outer(0.5 * w * np.sin(w * t), amp)
+    a = np.outer(0.5 * w * w * np.cos(w * t), amp)
+    return TrajectoryGoal(NAMES, tuple(GoalPoint(float(ti + first), tuple(pi), tuple(vi), tuple(ai))
+                                       for ti, pi, vi, ai in zip(t, p, v, a)))
+
+
+class SlowClock:
+    """A bus clock that advances ``step`` cycles each time it is read (a build that takes long),
+    the node's supervision refilling and checking meanwhile."""
+
+    def __init__(self, run, step):
+        self.run, self.step = run, step
+
+    def __call__(self):
+        self.run.step(self.step)
+        return self.run.cycle
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_a_large_goal_starts_where_the_robot_is_even_when_building_it_takes_long(moving):
+    # The clock is read after validation; a build that outlasts the lead while moving is redone from
+    # a later cycle, so the first row is still ahead of the clock and continues the old motion.
+    run = Runner()
+    goal = large_goal()
+    validated = run.ex.validate(goal)  # no clock involved
+    if moving:
+        run.ex.submit(quintic_goal([0.3, 0.1, 0.0], T=2.0), run.cycle)
+        run.step(500)
+    held = run.ex.desired(run.cycle)[0]
+    before = len(run.chunks)
+    gid = run.ex.start(validated, SlowClock(run, 3 * CONFIG.start_delay_cycles))
+    run.flush()
+    chunk = run.chunks[-1]
+    assert chunk.trajectory_id == gid
+    if moving:  # in time; from rest a late start is delayed by the hardware instead
+        assert chunk.first_cycle > run.cycle
+    run.step(3000)
+    assert len(run.chunks) > before
+    p, v, a = run.played(1, run.cycle)
+    assert_continuous_within_limits(p, v, a)
+    if not moving:  # the motion starts at the held position (moving: continuity above)
+        np.testing.assert_allclose(run.stream[chunk.first_cycle][0], held, atol=1e-9)
+    assert all(o.status is not GoalStatus.ABORTED for o in run.outcomes)
+    assert run.ex.active_goal_id == gid
+
+
+def test_a_velocity_peak_between_bus_cycles_is_rejected_naming_joint_time_and_value():
+    # A quintic whose velocity peak (15/8 delta/T at T/2) is 2.5e-6 above j1's limit (the check allows
+    # 1e-6) and falls half a cycle between two bus samples, which are 4.1e-6 below the peak
+    # (v'' = -30 delta/T^3 there): only the peak search sees it.
+    config = ControllerConfig(period=PERIOD, velocity_limit_tolerance=0.0)
+    run = Runner(config=config)
+    duration = 0.7
+    delta = LIMITS.max_velocity[0] * (1 + 2.5e-6) * duration / 1.875
+    goal = quintic_goal([delta], T=duration, names=("j1",), start_time=0.0105)
+    with pytest.raises(TrajectoryRejected) as info:
+        run.ex.submit(goal, run.cycle)
+    assert info.value.result_code == Code.INVALID_GOAL
+    message = str(info.value)
+    assert "t = 0.3500 s from the trajectory start: j1 velocity 2.000005 rad/s" in message
+    assert "rad/s beyond its limit 2 rad/s" in message
+    # The same motion 3e-6 smaller is accepted: its peak is below the limit.
+    slower = quintic_goal([delta * (1 - 3e-6)], T=duration, names=("j1",), start_time=0.0105)
+    run.ex.submit(slower, run.cycle)

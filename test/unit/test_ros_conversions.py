@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import rospy
 
-from industrial_motion.execution.executor import SetpointRows
+from industrial_motion.execution.goal import SetpointRows
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, MoveItErrorCode, TrajectoryRejected, UnreachablePose
 from industrial_motion.hardware.interface import HardwareStatusData
 from industrial_motion.msg import FollowJointTrajectoryGoal, JointTolerance

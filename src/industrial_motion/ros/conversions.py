@@ -10,7 +10,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from industrial_motion.execution.executor import GoalPoint, JointToleranceSpec, SetpointRows, TrajectoryGoal
+from industrial_motion.execution.goal import GoalPoint, JointToleranceSpec, SetpointRows, TrajectoryGoal
 from industrial_motion.errors import InvalidInput
 from industrial_motion.hardware.interface import HardwareStatusData, JointStateData, SetpointChunkData
 from industrial_motion.model.rotations import matrix_from_quaternion, quaternion_from_matrix

@@ -7,7 +7,7 @@ import dataclasses
 
 import rospy
 
-from industrial_motion.execution.executor import ControllerConfig
+from industrial_motion.execution.config import ControllerConfig
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model.robot import load_robot_from_xml
 

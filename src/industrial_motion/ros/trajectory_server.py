@@ -4,7 +4,11 @@
   topic ``~command`` (trajectory_msgs/JointTrajectory, fire-and-forget), ``~speed_scaling``
   (std_msgs/Float64, 0..1), ``~state`` (msg/JointTrajectoryControllerState) at ``~state_rate``.
 * Bus cycles: the hardware stamps ``hardware/status`` with the nominal time of its cycle, so the
-  current cycle is ``status.cycle + (now - status.stamp) / period``.
+  current cycle is ``status.cycle + (now - status.stamp) / period``. The bus cycle is the one
+  clock of execution: the starts the hardware reports (``started_*``) map it to the rows played,
+  and its delivery margin sets the lead of a replacement.
+* A goal is converted and validated before the clock is read (a long goal cannot cut off its
+  own start); the executor reads the clock again after building it.
 * Setpoints go out as msg/SetpointChunk on ``hardware/setpoints``: a chunk right after every
   change (new goal, cancel, scaling), otherwise one chunk per ``chunk_duration`` that keeps
   ``lookahead`` queued.
@@ -12,6 +16,7 @@
   executor restarts from the measured position.
 """
 import threading
+import time
 
 import actionlib
 import numpy as np
@@ -20,7 +25,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from industrial_motion.execution.executor import GoalStatus, TrajectoryExecutor
+from industrial_motion.execution.executor import TrajectoryExecutor
+from industrial_motion.execution.goal import GoalStatus
 from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
@@ -99,8 +105,14 @@ class TrajectoryServer:
         self._wait_for_hardware()
         q, _ = ordered_positions(self._joint_state, self.joint_names)
         self._handled_underruns = self._status.underrun_count
-        self.executor = TrajectoryExecutor(self.joint_names, model.limits, config,
-                                           self.clock.now(), q)
+        # Goal ids from the wall clock (ms): unique across restarts of the server on one hardware.
+        executor = TrajectoryExecutor(self.joint_names, model.limits, config, self.clock.now(), q,
+                                      first_goal_id=int(time.time() * 1000))
+        with self._lock:
+            self.executor = executor
+            # A hardware that already delayed starts (a restarted server): take its offset, then hold.
+            self._take_hardware_report(self._status)
+            executor.reset(self.clock.now(), q)
         self._send_rows()
         self._server = actionlib.ActionServer(action_ns, FollowJointTrajectoryAction, self._on_goal,
                                               self._on_cancel, auto_start=False)
@@ -122,30 +134,46 @@ class TrajectoryServer:
     def _on_status(self, msg):
         self.clock.update(msg)
         self._status = msg
+        executor = getattr(self, "executor", None)
+        if executor is not None:
+            with self._lock:
+                self._take_hardware_report(msg)
+
+    def _take_hardware_report(self, status):
+        """Starts and delivery margin of a msg/HardwareStatus into the executor (lock held)."""
+        for tid, first, played in zip(status.started_trajectory_ids, status.started_first_cycles,
+                                      status.started_cycles):
+            self.executor.note_start(tid, first, played)
+        self.executor.note_cycle_offset(status.cycle, status.cycle_offset)
+        self.executor.note_delivery_margin(status.delivery_margin_min)
 
     def _on_joint_state(self, msg):
         self._joint_state = msg
 
     def _start_time(self, header):
-        """Controller-clock start time of a goal (None for header.stamp 0)."""
+        """Controller-clock start time of a goal (None for header.stamp 0): the stream cycle of the stamp."""
         if header.stamp.is_zero():
             return None
-        return self.clock.cycle_at(header.stamp.to_sec()) * self.executor.period
+        return self.executor.clock.stream_now(self.clock.cycle_at(header.stamp.to_sec())) * self.executor.period
+
+    def _validated(self, trajectory_goal):
+        """Convert and validate a goal or JointTrajectory message (no lock, no clock read)."""
+        header = trajectory_goal.trajectory.header if hasattr(trajectory_goal, "trajectory") else trajectory_goal.header
+        return self.executor.validate(goal_from_msg(trajectory_goal, self._start_time(header)))
 
     def _on_goal(self, handle):
         goal = handle.get_goal()
-        with self._lock:
-            try:
-                core_goal = goal_from_msg(goal, self._start_time(goal.trajectory.header))
-                gid = self.executor.submit(core_goal, self.clock.now())
-            except TrajectoryRejected as exc:
-                rospy.logwarn("follow_joint_trajectory goal rejected (%d): %s", exc.result_code, exc)
-                handle.set_rejected(trajectory_result(exc), str(exc))
-                return
-            handle.set_accepted()
-            self._handles[gid] = handle
-            self._send_rows()
-            self._report_outcomes()
+        try:
+            validated = self._validated(goal)
+            gid = self.executor.start(validated, self.clock.now, self._lock)
+            with self._lock:
+                self._send_rows()  # the first chunk first: the acceptance can wait
+                handle.set_accepted()
+                self._handles[gid] = handle
+                self._report_outcomes()
+        except TrajectoryRejected as exc:
+            rospy.logwarn("follow_joint_trajectory goal rejected (%d): %s", exc.result_code, exc)
+            handle.set_rejected(trajectory_result(exc), str(exc))
 
     def _on_cancel(self, handle):
         with self._lock:
@@ -156,14 +184,14 @@ class TrajectoryServer:
             self._report_outcomes()
 
     def _on_command(self, msg):
-        with self._lock:
-            try:
-                self.executor.submit(goal_from_msg(msg, self._start_time(msg.header)), self.clock.now())
-            except TrajectoryRejected as exc:
-                rospy.logwarn("~command trajectory rejected (%d): %s", exc.result_code, exc)
-                return
-            self._send_rows()
-            self._report_outcomes()
+        try:
+            validated = self._validated(msg)
+            self.executor.start(validated, self.clock.now, self._lock)
+            with self._lock:
+                self._send_rows()
+                self._report_outcomes()
+        except TrajectoryRejected as exc:
+            rospy.logwarn("~command trajectory rejected (%d): %s", exc.result_code, exc)
 
     def _on_scaling(self, msg):
         with self._lock:
