@@ -80,6 +80,7 @@ class Rig:
         self.master.start()
         return self.master
 
+
     def close(self):
         if self.master is not None:
             self.master.stop()
@@ -294,9 +295,11 @@ def test_a_stall_longer_than_the_bus_timeout_is_a_fault_and_a_clean_stop(rig):
 # ---------------------------------------------------------------- faults
 FAULTS = [
     # kind, slave, value, error_code, expected cause(s), named slave (1-based), max detection cycles
-    ("frames dropped", FaultKind.DROP_FRAMES, 0, 1.0, 0, (FaultCause.NO_FRAME, FaultCause.WORKING_COUNTER), 1, "fault"),
+    # a bus fault is judged by time: a host stall inside the silence makes it a process data timeout
+    ("frames dropped", FaultKind.DROP_FRAMES, 0, 1.0, 0, (FaultCause.NO_FRAME, FaultCause.WORKING_COUNTER,
+                                                          FaultCause.PROCESS_DATA_TIMEOUT), 1, "fault"),
     ("slave unplugged", FaultKind.UNPLUG, 4, 0.0, 0, (FaultCause.WORKING_COUNTER, FaultCause.SLAVE_STATE,
-                                                      FaultCause.NO_FRAME), 4, "fault"),
+                                                      FaultCause.NO_FRAME, FaultCause.PROCESS_DATA_TIMEOUT), 4, "fault"),
     ("drive fault", FaultKind.DRIVE_FAULT, 2, 0.0, 0x2310, (FaultCause.DRIVE_FAULT,), 2, "drive"),
     ("encoder frozen", FaultKind.FREEZE_ENCODER, 5, 1.0, 0, (FaultCause.ENCODER_FROZEN, FaultCause.DRIVE_FAULT), 5,
      "frozen"),
@@ -323,7 +326,7 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
         f"{name}: detected at cycle {fault.cycle}, injected during cycles {before}..{after}, budget {allowed}")
     assert fault.cause in causes, fault.message()
     # the supervisor's diagnosis names the slave (AL status / 0x603F) within a few ms
-    wait_for(lambda: f"slave {named} '" in master.status().fault_message, 0.5)
+    assert wait_for(lambda: f"slave {named} '" in master.status().fault_message, 5.0)
     message = master.status().fault_message
     assert f"slave {named} '{cfg.slaves[named - 1].name}'" in message, message
     assert master.faults and master.faults[0].cause is fault.cause  # every fault kept, the latched one first

@@ -72,6 +72,8 @@ STATUS_TIMING_WINDOW = 2000
 STATUS_TIMING_REFRESH = 0.5
 #: s. Supervisor poll period (SOEM ecatcheck uses 10 ms).
 SUPERVISOR_PERIOD = 0.01
+#: The supervisor thread runs SCHED_FIFO this much below the cycle thread's realtime_priority.
+SUPERVISOR_PRIORITY_BELOW_CYCLE = 30
 #: us. Timeout of the supervisor's slave reconfiguration / recovery (SOEM EC_TIMEOUTMON).
 RECOVERY_TIMEOUT_US = 500
 #: s. Time a reset may take to bring every slave back to OP.
@@ -1068,6 +1070,7 @@ class EthercatMaster(HardwareInterface):
             first = self._fault is None
             if first:
                 self._fault = fault
+        self._faults.append(fault)  # every fault, kept at once (deque append: thread-safe, O(1))
         self._errors.put(fault)
         if first:
             self._mode = _Mode.FAULTED
@@ -1076,6 +1079,14 @@ class EthercatMaster(HardwareInterface):
 
     # ================================================================ supervisor thread
     def _supervise(self):
+        # Every thread that takes this interpreter's GIL must not be preempted by ordinary processes
+        # while it holds it, or the cycle thread waits behind it: SCHED_FIFO, below the cycle.
+        if self.config.realtime_priority > SUPERVISOR_PRIORITY_BELOW_CYCLE:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO,
+                                      os.sched_param(self.config.realtime_priority - SUPERVISOR_PRIORITY_BELOW_CYCLE))
+            except OSError:
+                pass  # ordinary scheduling: diagnosis and recovery only come later
         while self._running:
             self._supervisor_wake.wait(SUPERVISOR_PERIOD)
             self._supervisor_wake.clear()
@@ -1084,7 +1095,7 @@ class EthercatMaster(HardwareInterface):
             new_faults = 0
             while True:
                 try:
-                    self._faults.append(self._errors.get_nowait())
+                    self._errors.get_nowait()
                 except queue.Empty:
                     break
                 new_faults += 1

@@ -307,8 +307,9 @@ def _pin_cycle_thread(hardware, cpu) -> str:
 
 
 def _raise_serve_thread(priority) -> str:
-    """SCHED_FIFO ``priority`` (below the cycle's) for the thread answering the parent, so chunks and
-    status calls are not queued behind ordinary processes of a loaded host; 0 leaves it alone."""
+    """SCHED_FIFO ``priority`` (below the cycle's) for the thread answering the parent and, inherited,
+    every thread the hardware starts: no thread that takes the child's GIL may be preempted by an
+    ordinary process while it holds it (the cycle thread would wait behind it); 0 leaves it alone."""
     if priority <= 0:
         return "serve thread SCHED_OTHER"
     try:
@@ -325,6 +326,8 @@ def _child_main():
     conn = connection.Connection(sock.detach())
     factory, args, kwargs, cpu, lock, serve_priority = conn.recv()
     setup = [lock_memory()] if lock else []
+    # Before the hardware starts its threads: they inherit it (the cycle thread raises itself higher).
+    setup.append(_raise_serve_thread(serve_priority))
     state = None
     try:
         module, attr = factory.split(":")
@@ -333,7 +336,6 @@ def _child_main():
         hardware.state_sink = state
         hardware.start()
         setup.append(_pin_cycle_thread(hardware, cpu))
-        setup.append(_raise_serve_thread(serve_priority))
     except BaseException as exc:
         conn.send(("error", exc))
         if state is not None:
