@@ -28,6 +28,9 @@ SEARCH_STEPS = 60
 #: Jerk is checked at bus cycles; between them it may differ by the path's own variation over one
 #: cycle. The search keeps this fraction of the jerk limit (dimensionless).
 JERK_SEARCH_MARGIN = 0.99
+#: s, longest profile the search evaluates: a slower one is never needed by a path within the limits,
+#: and one that cannot be helped (a state already beyond them) keeps the best found so far.
+MAX_SEARCH_DURATION = 5.0
 #: A scaling difference at or below this is no change (dimensionless).
 SCALE_EPS = 1e-12
 
@@ -135,7 +138,7 @@ def feasible_profile(sample_path: Callable, tau0, s0, ds0, target, rate, accel, 
     Each violated candidate shrinks ``accel`` (a jerk excess while ``dds != 0``) or both bounds
     (an acceleration excess, or a jerk excess from ``ds``) by :data:`SHRINK_RATIO`. A state already
     beyond the limits cannot be helped: after :data:`SEARCH_STEPS` the candidate with the smallest
-    excess is used.
+    excess is used, as it is once the candidates get longer than :data:`MAX_SEARCH_DURATION`.
     """
     if abs(target - s0) <= SCALE_EPS and abs(ds0) <= SCALE_EPS:
         return ScalingProfile.constant(target)
@@ -144,6 +147,8 @@ def feasible_profile(sample_path: Callable, tau0, s0, ds0, target, rate, accel, 
     best, best_excess = None, np.inf
     for _ in range(SEARCH_STEPS):
         profile = ScalingProfile.time_optimal(s0, ds0, target, rate, accel)
+        if best is not None and profile.duration > MAX_SEARCH_DURATION:
+            break
         m = int(math.ceil(profile.duration / period)) + 2
         # Bus cycles, plus both sides of each switch of dds (the jerk steps there; the first cycle's
         # jerk is the mean over it, up to the value right after the start).
