@@ -59,6 +59,8 @@ HISTORY_BEHIND_CYCLES = 2000
 #: A goal is built again from a later replacement cycle when the clock, read after building it,
 #: is this close to the replacement cycle (cycles): its first rows could not arrive in time.
 REBUILD_MARGIN_CYCLES = 2
+#: Builds of a goal tried before it is rejected (each from a cycle later by the time the last one took).
+MAX_BUILDS = 4
 
 
 class _Hold:
@@ -300,7 +302,7 @@ class TrajectoryExecutor:
         """
         lock = contextlib.nullcontext() if lock is None else lock
         extra = 0
-        while True:
+        for _ in range(MAX_BUILDS):
             with lock:
                 stream_now = self.clock.stream_now(now())
                 if goal.empty:
@@ -316,6 +318,9 @@ class TrajectoryExecutor:
                 if revision == self._revision and (late <= 0 or bridge.at_rest):
                     return self._commit(goal, bridge, traj, final_position, t_goal)
             extra += max(late, 0) + (stream_after - stream_now)
+        raise TrajectoryRejected(
+            f"trajectory: its fine interpolation took longer to build than the replacement lead {MAX_BUILDS} times "
+            f"(last build {(stream_after - stream_now) * self.period:.3f} s); nothing changed", Code.INVALID_GOAL)
 
     def _commit(self, goal: ValidatedGoal, bridge: _Bridge, traj, final_position, t_goal) -> int:
         """Switch to a built goal at ``bridge.cycle``; returns its id."""
