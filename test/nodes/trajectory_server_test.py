@@ -234,7 +234,7 @@ class TrajectoryServer(unittest.TestCase):
         self.assertTrue(fixture.client.wait_for_result(rospy.Duration(10)))
         pub.publish(Float64(1.0))
         self.assertEqual(fixture.client.get_state(), GoalStatus.SUCCEEDED)
-        cycles, p, v, _ = self.assert_stream_within_limits(c0, stream_now())
+        cycles, p, v = self.assert_stream_within_limits(c0, stream_now())
         moving = cycles[np.any(np.abs(v) > 1e-9, axis=1)]
         duration = (moving[-1] - moving[0] + 1) * fixture.stream.period
         rospy.loginfo("1.0 s trajectory slowed to speed scaling 0.4 mid-motion played in %.3f s", duration)
