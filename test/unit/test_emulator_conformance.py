@@ -18,7 +18,7 @@ from event_wait import wait_for
 from veth_pair import veth_pair
 from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions
-from industrial_motion.ethercat.virtual.drive import SM0_MAILBOX_OUT_START, SM1_MAILBOX_IN_START, MAILBOX_SIZE, \
+from industrial_motion.ethercat.virtual.objects import SM0_MAILBOX_OUT_START, SM1_MAILBOX_IN_START, MAILBOX_SIZE, \
     SM2_OUTPUTS_START, SM3_INPUTS_START
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="needs root for veth and raw sockets")

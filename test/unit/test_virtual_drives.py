@@ -16,11 +16,11 @@ pysoem = pytest.importorskip("pysoem")
 from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess  # noqa: E402
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions  # noqa: E402
 from industrial_motion.ethercat.virtual.coe import SdoAbortCode  # noqa: E402
-from industrial_motion.ethercat.virtual.drive import (  # noqa: E402
+from industrial_motion.ethercat.virtual.objects import (  # noqa: E402
     ERROR_CODE, ERROR_COMMUNICATION, ERROR_FOLLOWING, ERROR_REFERENCE_LIMIT, FOLLOWING_ERROR_WINDOW,
     IDENTITY, MODE_CSP, SCRATCH_BUFFER, SERVO_MODEL_DESCRIPTION, SM_OUTPUT_PARAMETER, STATUSWORD, TXPDO_ASSIGN,
     TXPDO_MAPPING)
-from industrial_motion.ethercat.virtual.esc import AlStatusCode  # noqa: E402
+from industrial_motion.ethercat.virtual.registers import AlStatusCode  # noqa: E402
 from event_wait import wait_for  # noqa: E402
 from veth_pair import veth_pair  # noqa: E402
 

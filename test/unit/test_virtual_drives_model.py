@@ -11,10 +11,12 @@ import pytest
 
 from industrial_motion.ethercat.virtual import coe
 from industrial_motion.ethercat.virtual.coe import SdoAbortCode, SdoServer
-from industrial_motion.ethercat.virtual.drive import (CONTROLWORD, ERROR_FOLLOWING, STATUSWORD, Cia402State,
-                                                      DriveDescription, ServoParameters, VirtualDrive)
-from industrial_motion.ethercat.virtual.esc import (EC_STATE_INIT, EC_STATE_OPERATIONAL, EC_STATE_PRE_OP,
-                                                    EC_STATE_SAFE_OP, AlStatusCode, EscSlave)
+from industrial_motion.ethercat.virtual.description import DriveDescription, ServoParameters
+from industrial_motion.ethercat.virtual.drive import VirtualDrive
+from industrial_motion.ethercat.virtual.objects import CONTROLWORD, ERROR_FOLLOWING, STATUSWORD, Cia402State
+from industrial_motion.ethercat.virtual.esc import EscSlave
+from industrial_motion.ethercat.virtual.registers import (EC_STATE_INIT, EC_STATE_OPERATIONAL, EC_STATE_PRE_OP,
+                                                          EC_STATE_SAFE_OP, AlStatusCode)
 from industrial_motion.ethercat.virtual.sii import build_sii_image
 
 S = Cia402State

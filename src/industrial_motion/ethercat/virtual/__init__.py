@@ -1,6 +1,8 @@
 """Virtual EtherCAT slaves: emulated ESCs with CiA 402 CSP drives, answering a real master on a veth pair.
 
-Modules: :mod:`.esc` (registers, FMMU, SM, AL state machine, EEPROM, DC, watchdog), :mod:`.sii`
+Modules: :mod:`.registers` (ESC register map, AL states and codes), :mod:`.esc` (register space, FMMU,
+SM, AL state machine, EEPROM, DC, watchdog), :mod:`.objects` (CiA 402 object indices and codes),
+:mod:`.description` (servo model and identity of a drive), :mod:`.sii`
 (EEPROM image), :mod:`.coe` (SDO mailbox server), :mod:`.drive` (CiA 402 drive and servo model),
 :mod:`.datagrams` (ETG.1000.4 command processing through the line), :mod:`.bus` (raw socket, reply
 loop, fault injection, the bus in its own process), :mod:`.config` (``config/virtual_drives.yaml``),

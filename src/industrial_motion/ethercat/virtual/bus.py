@@ -36,7 +36,8 @@ from queue import Empty, SimpleQueue
 from .config import load_drive_descriptions
 from .datagrams import ECAT_HEADER_SIZE, ETH_HEADER_SIZE, FrameProcessor
 from .drive import VirtualDrive
-from .esc import AL_STATE_NAMES, EscSlave
+from .esc import EscSlave
+from .registers import AL_STATE_NAMES
 from .sii import build_sii_image
 
 ETH_P_ECAT = 0x88A4

@@ -1,5 +1,5 @@
 """``config/virtual_drives.yaml``: the virtual drives of a bus, in line order."""
-from .drive import DriveDescription, ServoParameters
+from .description import DriveDescription, ServoParameters
 
 DEFAULT_VENDOR_ID = 0x56445256  # "VDRV": not an ETG-assigned vendor id
 DEFAULT_PRODUCT_CODE = 0x00000402

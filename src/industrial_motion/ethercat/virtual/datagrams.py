@@ -13,7 +13,7 @@ buffer is processed in place.
 """
 import struct
 
-from .esc import ECT_REG_DCSYSTIME
+from .registers import ECT_REG_DCSYSTIME
 
 ETH_HEADER_SIZE = 14
 ECAT_HEADER_SIZE = 2

@@ -30,239 +30,44 @@ is 0x09A0 and SAFE-OP -> OP waits for the first pulse (start 0x0990; AL status c
 the timeout); otherwise it is SM2-synchronous with the cycle 0x60C2. Writing 0x1C32:01 = 2 makes
 SYNC0 mandatory for PRE-OP -> SAFE-OP (AL status code 0x0030).
 
-Time base: in OP the simulated world advances by one control cycle per process-data cycle the
-drive receives (each output frame stands for the SYNC0 pulse, or the SM2 event, that a real drive
-would run its cycle on). A host stall therefore pauses the simulation instead of faulting it: no
-following error, target step or catch-up burst comes from the host being late. The ESC's DC
-clock (0x0910) and its SM watchdog keep wall-clock time, as on real hardware: a master silent for
-longer than the watchdog (100 ms by default) still drops the drive to SAFE-OP with 0x8130. Outside
-OP no process data paces the drive and its own timer runs the cycles (SYNC0 pulses with DC).
+Time base: in OP the simulated world advances one control cycle per output frame received (the
+frame stands for the SYNC0 pulse or SM2 event a real drive runs its cycle on), so a host stall
+pauses the simulation instead of faulting it (no following error, target step or catch-up burst).
+The ESC's DC clock (0x0910) and SM watchdog keep wall-clock time, as on real hardware: a master
+silent for longer than the watchdog (100 ms by default) drops the drive to SAFE-OP with 0x8130.
+Outside OP no process data paces the drive; its own timer runs the cycles (SYNC0 pulses with DC).
 """
 import math
 import struct
-from dataclasses import dataclass
 
 from . import coe
 from .coe import RO, RW, OdEntry, ObjectDictionary, SdoAbort, SdoAbortCode, SdoServer
-from .esc import (EC_STATE_INIT, EC_STATE_OPERATIONAL, EC_STATE_PRE_OP, EC_STATE_SAFE_OP, AlStatusCode,
-                  EscApplication, SM_CONTROL_DIRECTION_MASK, SM_CONTROL_MODE_MASK, SM_DIRECTION_READ,
-                  SM_DIRECTION_WRITE, SM_MODE_BUFFERED, SM_MODE_MAILBOX)
-from .sii import (PdoDescription, PdoEntryDescription, SiiDescription, SyncManagerDescription, SM_TYPE_INPUTS,
-                  SM_TYPE_MAILBOX_IN, SM_TYPE_MAILBOX_OUT, SM_TYPE_OUTPUTS)
-
-# --- SyncManager buffers in the ESC process RAM (ETG.1000.4 SM0-SM3), start address / bytes ---
-SM0_MAILBOX_OUT_START = 0x1000  # master -> slave mailbox
-SM1_MAILBOX_IN_START = 0x1080   # slave -> master mailbox
-MAILBOX_SIZE = 128
-SM2_OUTPUTS_START = 0x1100      # RxPDO (outputs of the master), buffered
-SM3_INPUTS_START = 0x1180       # TxPDO (inputs of the master), buffered
-
-# --- object indices (CiA 301 / CiA 402) -------------------------------------------------------
-DEVICE_TYPE = 0x1000
-ERROR_REGISTER = 0x1001
-DEVICE_NAME = 0x1008
-HARDWARE_VERSION = 0x1009
-SOFTWARE_VERSION = 0x100A
-IDENTITY = 0x1018
-RXPDO_MAPPING = 0x1600
-TXPDO_MAPPING = 0x1A00
-SM_COMM_TYPE = 0x1C00
-RXPDO_ASSIGN = 0x1C12
-TXPDO_ASSIGN = 0x1C13
-SM_OUTPUT_PARAMETER = 0x1C32
-SERVO_MODEL_DESCRIPTION = 0x2001  # manufacturer specific: text of the servo model parameters
-SCRATCH_BUFFER = 0x2002  # manufacturer specific: 200-byte read/write buffer (segmented SDO)
-ABORT_CONNECTION_OPTION = 0x6007
-ERROR_CODE = 0x603F
-CONTROLWORD = 0x6040
-STATUSWORD = 0x6041
-QUICK_STOP_OPTION = 0x605A
-MODES_OF_OPERATION = 0x6060
-MODES_OF_OPERATION_DISPLAY = 0x6061
-POSITION_ACTUAL_VALUE = 0x6064
-FOLLOWING_ERROR_WINDOW = 0x6065
-FOLLOWING_ERROR_TIMEOUT = 0x6066
-VELOCITY_ACTUAL_VALUE = 0x606C
-TARGET_POSITION = 0x607A
-MAX_PROFILE_VELOCITY = 0x607F
-QUICK_STOP_DECELERATION = 0x6085
-POSITION_ENCODER_RESOLUTION = 0x608F
-GEAR_RATIO = 0x6091
-INTERPOLATION_TIME_PERIOD = 0x60C2
-MAX_ACCELERATION = 0x60C5
-FOLLOWING_ERROR_ACTUAL = 0x60F4
-SUPPORTED_DRIVE_MODES = 0x6502
-
-OBJECT_NAMES = {IDENTITY: "Identity object", RXPDO_MAPPING: "RxPDO 1 mapping", TXPDO_MAPPING: "TxPDO 1 mapping",
-                SM_COMM_TYPE: "Sync manager communication type", RXPDO_ASSIGN: "Sync manager 2 PDO assignment",
-                TXPDO_ASSIGN: "Sync manager 3 PDO assignment", SM_OUTPUT_PARAMETER: "Sync manager 2 parameter",
-                POSITION_ENCODER_RESOLUTION: "Position encoder resolution", GEAR_RATIO: "Gear ratio",
-                INTERPOLATION_TIME_PERIOD: "Interpolation time period"}
-
-DEVICE_TYPE_SERVO = 0x00020192  # CiA 402 profile (0x192), servo drive (0x0002)
-MODE_NONE = 0
-MODE_CSP = 8
-SUPPORTED_MODES_CSP = 0x00000080  # 0x6502 bit 7: cyclic synchronous position
-SYNC_MODE_FREE_RUN = 0x0000  # 0x1C32:01 values (ETG.1020)
-SYNC_MODE_SM2 = 0x0001
-SYNC_MODE_DC_SYNC0 = 0x0002
-
-MAX_PDO_ENTRIES = 8
-MAX_PDO_BYTES = 32
-
-# --- CiA 402 error codes (0x603F) ---------------------------------------------------------------
-ERROR_FOLLOWING = 0x8611  # CiA 402: following error (position control)
-ERROR_REFERENCE_LIMIT = 0x8612  # CiA 402: reference limit (CSP target step beyond the velocity limit)
-ERROR_COMMUNICATION = 0x8130  # CiA 301: life guard / heartbeat error (process data lost)
-ERROR_REGISTER_GENERIC = 0x01
-ERROR_REGISTER_COMMUNICATION = 0x10
+from .esc import EscApplication
+from .registers import (EC_STATE_INIT, EC_STATE_OPERATIONAL, EC_STATE_PRE_OP, EC_STATE_SAFE_OP, AlStatusCode,
+                        SM_CONTROL_DIRECTION_MASK, SM_CONTROL_MODE_MASK, SM_DIRECTION_READ, SM_DIRECTION_WRITE,
+                        SM_MODE_BUFFERED, SM_MODE_MAILBOX)
+from .description import DEFAULT_RXPDO, DEFAULT_TXPDO
+from .sii import SM_TYPE_INPUTS, SM_TYPE_MAILBOX_IN, SM_TYPE_MAILBOX_OUT, SM_TYPE_OUTPUTS
+from .objects import (ABORT_CONNECTION_OPTION, CONTROLWORD, CW_FAULT_RESET, Cia402State, ControlCommand, DEVICE_NAME,
+                      DEVICE_TYPE, DEVICE_TYPE_SERVO, ERROR_CODE, ERROR_COMMUNICATION, ERROR_FOLLOWING,
+                      ERROR_REFERENCE_LIMIT, ERROR_REGISTER, ERROR_REGISTER_COMMUNICATION, ERROR_REGISTER_GENERIC,
+                      FOLLOWING_ERROR_ACTUAL, FOLLOWING_ERROR_TIMEOUT, FOLLOWING_ERROR_WINDOW, GEAR_RATIO,
+                      HARDWARE_VERSION, IDENTITY, INTERPOLATION_TIME_PERIOD, MAX_ACCELERATION, MAX_PDO_BYTES,
+                      MAX_PDO_ENTRIES, MAX_PROFILE_VELOCITY, MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY, MODE_CSP,
+                      MODE_NONE, OBJECT_NAMES, POSITION_ACTUAL_VALUE, POSITION_ENCODER_RESOLUTION, PdoMapping,
+                      QUICK_STOP_DECELERATION, QUICK_STOP_OPTION, RXPDO_ASSIGN, RXPDO_MAPPING, SCRATCH_BUFFER,
+                      SERVO_MODEL_DESCRIPTION, SM2_OUTPUTS_START, SM3_INPUTS_START, SM_COMM_TYPE, SM_OUTPUT_PARAMETER,
+                      SOFTWARE_VERSION, STATUSWORD, STATUSWORD_PATTERN, SUPPORTED_DRIVE_MODES, SUPPORTED_MODES_CSP,
+                      SW_DRIVE_FOLLOWS_COMMAND, SW_FOLLOWING_ERROR, SW_REMOTE, SW_VOLTAGE_ENABLED, SYNC_MODE_DC_SYNC0,
+                      SYNC_MODE_FREE_RUN, SYNC_MODE_SM2, TARGET_POSITION, TXPDO_ASSIGN, TXPDO_MAPPING,
+                      VELOCITY_ACTUAL_VALUE)
 
 TARGET_STEP_TOLERANCE = 1.5  # allowed target increment per period, in units of v_max * period
 MAX_CATCH_UP_STEPS = 50  # control cycles run at most per service call outside OP (after a stall)
 
 
-class Cia402State:
-    """Power state machine states (CiA 402-2 Figure 6)."""
-
-    NOT_READY_TO_SWITCH_ON = "NOT_READY_TO_SWITCH_ON"
-    SWITCH_ON_DISABLED = "SWITCH_ON_DISABLED"
-    READY_TO_SWITCH_ON = "READY_TO_SWITCH_ON"
-    SWITCHED_ON = "SWITCHED_ON"
-    OPERATION_ENABLED = "OPERATION_ENABLED"
-    QUICK_STOP_ACTIVE = "QUICK_STOP_ACTIVE"
-    FAULT_REACTION_ACTIVE = "FAULT_REACTION_ACTIVE"
-    FAULT = "FAULT"
-
-
-# statusword bits 0-3, 5, 6 per state (Table 30); bit 4 "voltage enabled" added when powered
-STATUSWORD_PATTERN = {
-    Cia402State.NOT_READY_TO_SWITCH_ON: 0x0000,
-    Cia402State.SWITCH_ON_DISABLED: 0x0040,
-    Cia402State.READY_TO_SWITCH_ON: 0x0021,
-    Cia402State.SWITCHED_ON: 0x0023,
-    Cia402State.OPERATION_ENABLED: 0x0027,
-    Cia402State.QUICK_STOP_ACTIVE: 0x0007,
-    Cia402State.FAULT_REACTION_ACTIVE: 0x000F,
-    Cia402State.FAULT: 0x0008,
-}
-SW_VOLTAGE_ENABLED = 0x0010
-SW_WARNING = 0x0080
-SW_REMOTE = 0x0200
-SW_TARGET_REACHED = 0x0400
-SW_INTERNAL_LIMIT = 0x0800
-SW_DRIVE_FOLLOWS_COMMAND = 0x1000  # CSP bit 12
-SW_FOLLOWING_ERROR = 0x2000  # CSP bit 13
-CW_FAULT_RESET = 0x0080
-
-
-class ControlCommand:
-    """Controlword commands (CiA 402-2 Table 29) as (mask, value)."""
-
-    SHUTDOWN = (0x0087, 0x0006)
-    SWITCH_ON = (0x008F, 0x0007)
-    SWITCH_ON_ENABLE_OPERATION = (0x008F, 0x000F)
-    DISABLE_VOLTAGE = (0x0082, 0x0000)
-    QUICK_STOP = (0x0086, 0x0002)
-    DISABLE_OPERATION = (0x008F, 0x0007)
-    ENABLE_OPERATION = (0x008F, 0x000F)
-    FAULT_RESET = (0x0080, 0x0080)
-
-
 def _matches(cw, command):
     return cw & command[0] == command[1]
-
-
-@dataclass(frozen=True)
-class ServoParameters:
-    """Servo model and encoder of one axis (SI at the joint side).
-
-    Attributes
-    ----------
-    counts_per_revolution : int
-        Encoder increments per motor revolution (0x608F:01).
-    gear_ratio : float
-        Motor revolutions per joint revolution (0x6091:01 / 0x6091:02).
-    bandwidth_hz : float
-        Position loop bandwidth, Hz (K_p = 2 pi f).
-    max_velocity : float
-        Joint velocity limit, rad/s (0x607F in counts/s).
-    max_acceleration : float
-        Joint acceleration limit, rad/s^2 (0x60C5 in counts/s^2).
-    quick_stop_deceleration : float
-        rad/s^2 (0x6085).
-    velocity_feedforward : float
-        Velocity feed-forward gain k_ff, 0..1.
-    following_error_window : float
-        rad (0x6065 in counts).
-    following_error_timeout : float
-        s (0x6066 in ms).
-    """
-
-    counts_per_revolution: int = 1 << 20
-    gear_ratio: float = 100.0
-    bandwidth_hz: float = 20.0
-    max_velocity: float = 3.0
-    max_acceleration: float = 30.0
-    quick_stop_deceleration: float = 30.0
-    velocity_feedforward: float = 0.0
-    following_error_window: float = 0.05
-    following_error_timeout: float = 0.010
-
-    @property
-    def counts_per_rad(self):
-        """Encoder counts per joint radian."""
-        return self.counts_per_revolution * self.gear_ratio / (2.0 * math.pi)
-
-
-@dataclass(frozen=True)
-class DriveDescription:
-    """Identity and model of one virtual drive."""
-
-    name: str
-    vendor_id: int
-    product_code: int
-    revision: int
-    serial: int
-    servo: ServoParameters
-    initial_position: float = 0.0  # rad, joint side
-
-    def sii(self):
-        """SII description: mailboxes at 0x1000/0x1080 (128 bytes), outputs 0x1100, inputs 0x1180."""
-        return SiiDescription(
-            vendor_id=self.vendor_id, product_code=self.product_code, revision=self.revision,
-            serial=self.serial, name=self.name, group="Drive", order=self.name,
-            rx_mailbox=(SM0_MAILBOX_OUT_START, MAILBOX_SIZE), tx_mailbox=(SM1_MAILBOX_IN_START, MAILBOX_SIZE),
-            sync_managers=(
-                SyncManagerDescription(SM0_MAILBOX_OUT_START, MAILBOX_SIZE, 0x26, 0x01, SM_TYPE_MAILBOX_OUT),
-                SyncManagerDescription(SM1_MAILBOX_IN_START, MAILBOX_SIZE, 0x22, 0x01, SM_TYPE_MAILBOX_IN),
-                SyncManagerDescription(SM2_OUTPUTS_START, 0, 0x64, 0x01, SM_TYPE_OUTPUTS),
-                SyncManagerDescription(SM3_INPUTS_START, 0, 0x20, 0x01, SM_TYPE_INPUTS),
-            ),
-            rx_pdos=(PdoDescription(RXPDO_MAPPING, 2, tuple(PdoEntryDescription(i, s, b) for i, s, b in DEFAULT_RXPDO)),),
-            tx_pdos=(PdoDescription(TXPDO_MAPPING, 3, tuple(PdoEntryDescription(i, s, b) for i, s, b in DEFAULT_TXPDO)),),
-        )
-
-
-DEFAULT_RXPDO = ((CONTROLWORD, 0, 16), (TARGET_POSITION, 0, 32), (MODES_OF_OPERATION, 0, 8))
-DEFAULT_TXPDO = ((STATUSWORD, 0, 16), (POSITION_ACTUAL_VALUE, 0, 32), (VELOCITY_ACTUAL_VALUE, 0, 32),
-                 (FOLLOWING_ERROR_ACTUAL, 0, 32), (ERROR_CODE, 0, 16), (MODES_OF_OPERATION_DISPLAY, 0, 8))
-
-
-class PdoMapping:
-    """A PDO mapping object (0x1600 / 0x1A00) and its assignment count (0x1C12:00 / 0x1C13:00).
-
-    CiA 301 re-mapping: write subindex 0 = 0, write the entries (held in ``pending``), then write
-    subindex 0 = n to validate and activate them.
-    """
-
-    def __init__(self, entries):
-        self.entries = entries  # [(index, subindex, bit_length)]
-        self.pending = {}
-        self.assigned = 1
-
-    def active(self):
-        """Entries of the process image (none when the PDO is not assigned)."""
-        return self.entries if self.assigned else ()
 
 
 class VirtualDrive(EscApplication):
@@ -792,5 +597,4 @@ def _ratio(value):
     return int(round(value * 10000)), 10000
 
 
-__all__ = ["VirtualDrive", "DriveDescription", "ServoParameters", "Cia402State", "ControlCommand",
-           "STATUSWORD", "CONTROLWORD", "ERROR_CODE"]
+__all__ = ["VirtualDrive"]

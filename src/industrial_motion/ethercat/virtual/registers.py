@@ -1,0 +1,136 @@
+"""ESC register addresses and bit meanings, AL states and AL status codes.
+
+Register names and offsets are SOEM's (``ethercattype.h``), their meaning is the Beckhoff ESC
+datasheet section II (register description); AL states and status codes are ETG.1000.6 (Table 11).
+"""
+
+# --- ESC registers (SOEM ethercattype.h names) ------------------------------------------------
+ECT_REG_TYPE = 0x0000
+ECT_REG_PORTDES = 0x0007
+ECT_REG_ESCSUP = 0x0008
+ECT_REG_STADR = 0x0010
+ECT_REG_ALIAS = 0x0012
+ECT_REG_DLCTL = 0x0100
+ECT_REG_DLPORT = 0x0101
+ECT_REG_DLALIAS = 0x0103
+ECT_REG_DLSTAT = 0x0110
+ECT_REG_ALCTL = 0x0120
+ECT_REG_ALSTAT = 0x0130
+ECT_REG_ALSTATCODE = 0x0134
+ECT_REG_PDICTL = 0x0140
+ECT_REG_IRQMASK = 0x0200
+ECT_REG_RXERR = 0x0300
+ECT_REG_WD_DIV = 0x0400
+ECT_REG_WD_TIME_PDI = 0x0410
+ECT_REG_WD_TIME_PROCESSDATA = 0x0420
+ECT_REG_WD_STATUS = 0x0440
+ECT_REG_WD_COUNTER = 0x0442
+ECT_REG_EEPCFG = 0x0500
+ECT_REG_EEPCTL = 0x0502
+ECT_REG_EEPSTAT = 0x0502
+ECT_REG_EEPADR = 0x0504
+ECT_REG_EEPDAT = 0x0508
+ECT_REG_FMMU0 = 0x0600
+ECT_REG_SM0 = 0x0800
+ECT_REG_SM1 = 0x0808
+ECT_REG_SM0STAT = 0x0805
+ECT_REG_SM1STAT = 0x080D
+ECT_REG_SM1ACT = 0x080E
+ECT_REG_SM1CONTR = 0x080F
+ECT_REG_DCTIME0 = 0x0900
+ECT_REG_DCTIME1 = 0x0904
+ECT_REG_DCTIME2 = 0x0908
+ECT_REG_DCTIME3 = 0x090C
+ECT_REG_DCSYSTIME = 0x0910
+ECT_REG_DCSOF = 0x0918
+ECT_REG_DCSYSOFFSET = 0x0920
+ECT_REG_DCSYSDELAY = 0x0928
+ECT_REG_DCSYSDIFF = 0x092C
+ECT_REG_DCSPEEDCNT = 0x0930
+ECT_REG_DCTIMEFILT = 0x0934
+ECT_REG_DCCUC = 0x0980
+ECT_REG_DCSYNCACT = 0x0981
+ECT_REG_DCSTART0 = 0x0990
+ECT_REG_DCCYCLE0 = 0x09A0
+ECT_REG_DCCYCLE1 = 0x09A4
+
+ESC_MEMORY_SIZE = 0x10000  # bytes, full 16-bit physical address space
+ESC_REGISTER_END = 0x1000  # first byte of process RAM
+ESC_FMMU_COUNT = 8
+ESC_SM_COUNT = 8
+FMMU_SIZE = 16  # bytes per FMMU register block
+SM_SIZE = 8  # bytes per SyncManager register block
+
+# --- AL states (ETG.1000.6), SOEM ec_state ----------------------------------------------------
+EC_STATE_INIT = 0x01
+EC_STATE_PRE_OP = 0x02
+EC_STATE_BOOT = 0x03
+EC_STATE_SAFE_OP = 0x04
+EC_STATE_OPERATIONAL = 0x08
+EC_STATE_ACK = 0x10
+EC_STATE_ERROR = 0x10
+AL_STATE_NAMES = {EC_STATE_INIT: "INIT", EC_STATE_PRE_OP: "PRE-OP", EC_STATE_BOOT: "BOOT",
+                  EC_STATE_SAFE_OP: "SAFE-OP", EC_STATE_OPERATIONAL: "OP"}
+
+
+class AlStatusCode:
+    """AL status codes written to 0x0134 (ETG.1000.6 Table 11)."""
+
+    NO_ERROR = 0x0000
+    UNSPECIFIED_ERROR = 0x0001
+    INVALID_REQUESTED_STATE_CHANGE = 0x0011
+    UNKNOWN_REQUESTED_STATE = 0x0012
+    BOOTSTRAP_NOT_SUPPORTED = 0x0013
+    INVALID_MAILBOX_CONFIGURATION_PREOP = 0x0016
+    INVALID_SYNC_MANAGER_CONFIGURATION = 0x0017
+    NO_VALID_OUTPUTS = 0x0019
+    SYNC_MANAGER_WATCHDOG = 0x001B
+    INVALID_OUTPUT_CONFIGURATION = 0x001D
+    INVALID_INPUT_CONFIGURATION = 0x001E
+    NO_SYNC_ERROR = 0x002D  # no SYNC0 pulses although DC synchronisation is configured
+    INVALID_DC_SYNC_CONFIGURATION = 0x0030
+
+
+# --- EEPROM interface (SOEM EC_ECMD_* / EC_ESTAT_*) --------------------------------------------
+EC_ECMD_NOP = 0x0000
+EC_ECMD_READ = 0x0100
+EC_ECMD_WRITE = 0x0201
+EC_ECMD_RELOAD = 0x0300
+EC_ESTAT_R64 = 0x0040
+EC_ESTAT_BUSY = 0x8000
+EC_ESTAT_NACK = 0x2000
+EEPROM_COMMAND_MASK = 0x0700
+
+# --- SyncManager bits (ESC datasheet 0x0804-0x0807) --------------------------------------------
+SM_CONTROL_MODE_MASK = 0x03
+SM_MODE_BUFFERED = 0x00
+SM_MODE_MAILBOX = 0x02
+SM_CONTROL_DIRECTION_MASK = 0x0C
+SM_DIRECTION_READ = 0x00  # ECAT reads, PDI writes (inputs, read mailbox)
+SM_DIRECTION_WRITE = 0x04  # ECAT writes, PDI reads (outputs, write mailbox)
+SM_CONTROL_WATCHDOG = 0x40
+SM_STATUS_MAILBOX_FULL = 0x08
+SM_ACTIVATE_ENABLE = 0x01
+SM_ACTIVATE_REPEAT = 0x02
+SM_PDI_DEACTIVATE = 0x01
+SM_PDI_REPEAT_ACK = 0x02
+
+# --- DL status bits (0x0110) -------------------------------------------------------------------
+DLSTAT_PDI_OPERATIONAL = 0x0001  # EEPROM loaded, PDI operational
+DLSTAT_PDI_WATCHDOG_RELOADED = 0x0002  # 0 would signal an expired PDI watchdog
+DLSTAT_LINK_PORT0 = 0x0010
+DLSTAT_LINK_PORT1 = 0x0020
+DLSTAT_LOOP_PORT0 = 0x0100
+DLSTAT_COM_PORT0 = 0x0200
+DLSTAT_LOOP_PORT1 = 0x0400
+DLSTAT_COM_PORT1 = 0x0800
+DLSTAT_LOOP_PORT2 = 0x1000
+DLSTAT_LOOP_PORT3 = 0x4000
+
+# --- timing model ------------------------------------------------------------------------------
+WATCHDOG_TICK_NS = 40  # ns per watchdog divider increment (25 MHz ESC clock)
+DEFAULT_WD_DIVIDER = 2498  # 0x0400 reset value: (2498 + 2) * 40 ns = 100 us
+DEFAULT_WD_TIME_PROCESSDATA = 1000  # 0x0420 reset value: 1000 * 100 us = 100 ms
+PORT_FORWARD_DELAY_NS = 500  # ns from port 0 of one slave to port 0 of the next (ESC + PHY + cable)
+LOOP_TURNAROUND_DELAY_NS = 300  # ns the last slave needs to turn the frame around (port 1 closed)
+OUTPUT_WAIT_TIMEOUT_NS = 1_000_000_000  # SAFE-OP -> OP waits this long for the first outputs
