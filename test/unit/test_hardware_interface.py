@@ -1,10 +1,11 @@
 """SetpointBuffer (chunk replacement, one row per cycle, underrun stop), simulated drives, cycle statistics."""
-import numpy as np
-import pytest
-
-from industrial_motion.errors import InvalidInput
 import time
 
+import numpy as np
+import pytest
+from event_wait import wait_for
+
+from industrial_motion.errors import InvalidInput
 from industrial_motion.ethercat.master import _CycleTiming
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
@@ -15,17 +16,6 @@ from industrial_motion.hardware.sim import SimulatedHardware
 NAMES = ("a", "b", "c")
 PERIOD = 0.001
 AMAX = np.array([10.0, 5.0, 20.0])
-
-
-def wait_for(predicate, timeout, step=0.002):
-    """Poll ``predicate`` until it is true or ``timeout`` s passed; returns its last value."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(step)
-    return predicate()
 
 
 def ramp_rows(first_value, velocity, m):
@@ -323,9 +313,9 @@ def test_simulated_hardware_reports_one_period_per_executed_cycle():
     assert len(hw.cycle_periods_since(0).periods) == 0
     hw.start()
     try:
-        assert wait_for(lambda: hw.status().cycle >= 100, 10.0)
+        assert wait_for(lambda: hw.status().cycle >= 100, 10.0, poll=0.002)
         first = hw.cycle_periods_since(0)
-        assert wait_for(lambda: hw.status().cycle >= first.next_cycle + 100, 10.0)
+        assert wait_for(lambda: hw.status().cycle >= first.next_cycle + 100, 10.0, poll=0.002)
     finally:
         hw.stop()
     second = hw.cycle_periods_since(first.next_cycle)
@@ -423,7 +413,7 @@ def _sim_move_with_stall(stall):
     hw.start()
     first = hw.status().cycle + 20
     hw.setpoint_buffer.write_chunk(first, rows, None, 1)
-    assert wait_for(lambda: hw.status().cycle > first + 250, 10.0)
+    assert wait_for(lambda: hw.status().cycle > first + 250, 10.0, poll=0.002)
     hw.inject_stall(stall)
     return hw, recorder, first, rows, vmax
 
@@ -432,7 +422,7 @@ def _sim_move_with_stall(stall):
 def test_sim_survives_a_stall_below_the_timeout_playing_every_row_in_order(stall):
     hw, recorder, first, rows, vmax = _sim_move_with_stall(stall)
     try:
-        assert wait_for(lambda: hw.status().cycle > first + len(rows) + 50, 10.0)
+        assert wait_for(lambda: hw.status().cycle > first + len(rows) + 50, 10.0, poll=0.002)
         status = hw.status()
     finally:
         hw.stop()
@@ -450,9 +440,9 @@ def test_sim_survives_a_stall_below_the_timeout_playing_every_row_in_order(stall
 def test_sim_stall_beyond_the_timeout_is_a_fault_a_synchronized_stop_and_a_reset():
     hw, recorder, first, rows, vmax = _sim_move_with_stall(0.060)
     try:
-        assert wait_for(lambda: hw.status().fault, 10.0)
+        assert wait_for(lambda: hw.status().fault, 10.0, poll=0.002)
         faulted_at = hw.status().cycle
-        assert wait_for(lambda: hw.status().cycle > faulted_at + 400, 10.0)
+        assert wait_for(lambda: hw.status().cycle > faulted_at + 400, 10.0, poll=0.002)
         status = hw.status()
         with pytest.raises(InvalidInput, match="holds until it is reset"):
             hw.setpoint_buffer.write_chunk(status.cycle + 10, rows[:5], None, 2)

@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from event_wait import wait_for
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.hardware.interface import SetpointChunkData
@@ -16,16 +17,6 @@ NAMES = ("a", "b", "c")
 PERIOD = 0.001
 AMAX = np.array([10.0, 5.0, 20.0])
 SIM = "industrial_motion.hardware.sim:SimulatedHardware"
-
-
-def wait_for(predicate, timeout, step=0.002):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(step)
-    return predicate()
 
 
 def sim_process(initial=np.zeros(3), **kwargs):
@@ -53,14 +44,14 @@ def test_sim_in_its_process_plays_a_chunk_and_reports_its_start():
     hw.start()
     try:
         assert hw.joint_names == NAMES and hw.period == PERIOD
-        assert wait_for(lambda: hw.read().cycle > 10, 10.0)
+        assert wait_for(lambda: hw.read().cycle > 10, 10.0, poll=0.002)
         np.testing.assert_allclose(hw.read().position, [0.1, 0.2, 0.3])
         first = hw.status().cycle + 100
         target = np.array([0.15, 0.2, 0.3])
         rows = np.vstack([np.linspace([0.1, 0.2, 0.3], target, 200), np.tile(target, (50, 1))])  # ends at rest
         receipt = hw.write_chunk(SetpointChunkData(9, first, PERIOD, NAMES, rows, None, None))
         assert not receipt.late and receipt.cycle_offset == 0
-        assert wait_for(lambda: hw.read().cycle > first + 600, 10.0)
+        assert wait_for(lambda: hw.read().cycle > first + 600, 10.0, poll=0.002)
         status = hw.status()
         assert status.hardware == "sim" and status.started_trajectory_ids == (9,)
         assert status.started_first_cycles == (first,) and status.started_cycles == (first,)
