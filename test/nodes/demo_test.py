@@ -2,7 +2,7 @@
 """rostest node of test/demo.test: a short demo (sim hardware, LIN/CIRC at 0.25 m/s) end to end.
 
 Checks: demo_run exits 0 and prints the results directory; the bag closes and holds the four
-recorded topics (hardware/cycle_periods too); a plan, a snapshot PNG per motion; the five plots; report.md / report.html /
+recorded topics (hardware/cycle_periods too); a plan, a snapshot PNG per motion (rendered after the run); the five plots; report.md / report.html /
 summary.json; the numbers are sane (every motion SUCCESSFUL, LIN/CIRC within 0.1 mm of the ideal
 line/arc planned and 1 mm executed, durations close to the planned ones, ~1 ms bus cycles, one measured period per bus cycle behind the
 cycle statistics and the histogram).
@@ -53,7 +53,8 @@ class DemoEndToEnd(unittest.TestCase):
         self.assertEqual(self.proc.returncode, 0, self.proc.stdout[-3000:])
         self.assertIsNotNone(self.results)
         self.assertTrue(self.results.startswith(self.root) and os.path.isdir(self.results))
-        self.assertIn("hardware:=sim", self.proc.stdout)
+        self.assertTrue(self.proc.stdout.startswith("hardware:=sim as requested"), self.proc.stdout[:200])
+        self.assertNotIn("FAILED:", self.proc.stdout)
 
     def test_bag_is_closed_and_holds_set_and_actual_values(self):
         bag_path = os.path.join(self.results, "demo.bag")
@@ -94,6 +95,8 @@ class DemoEndToEnd(unittest.TestCase):
             self.assertLess(m["executed_duration"], m["planned_duration"] + MAX_EXTRA_DURATION, m)
             self.assertLess(max(m["following_error_max"]), MAX_FOLLOWING_ERROR, m)
             self.assertGreater(max(m["following_error_max"]), 0.0, m)   # measured, not copied from the set
+            self.assertTrue(m["checks"]["following error"]["passed"], m)
+            self.assertEqual(len(m["peak_jerk"]), 6, m)
         for m in motions:
             if m["motion_type"] in ("LIN", "CIRC"):
                 self.assertLess(m["planned_deviation_max"], MAX_PLANNED_DEVIATION, m)

@@ -34,7 +34,7 @@ from industrial_motion.viz.meshes import sphere_mesh, tube_triangles  # noqa: E4
 from industrial_motion.viz.snapshot import OPAQUE_ALPHA, RenderStyle, _look_at  # noqa: E402
 
 MARKER_SPHERE_STACKS = 12                     # latitude bands of a marker sphere (many per image)
-SHADOW_MAP_SIZE = 2048                        # texels per side of the shadow depth map
+SHADOW_MAP_SIZE = 1024                        # texels per side of the shadow depth map (2048: +0.1 s, no visible gain)
 MSAA_SAMPLES = 4                              # multisample count of the colour buffer
 FLOOR_CLEARANCE = 0.002                       # m, automatic floor height below the lowest shape
 
@@ -80,10 +80,10 @@ float shadow_factor(float ndotl) {
     float bias = max(0.0025 * (1.0 - ndotl), 0.0006);
     vec2 texel = 1.0 / vec2(textureSize(shadow_map, 0));
     float lit = 0.0;
-    for (int dx = -2; dx <= 2; ++dx)
-        for (int dy = -2; dy <= 2; ++dy)
+    for (int dx = -1; dx <= 1; ++dx)      // 3 x 3 percentage-closer filter (5 x 5 costs 0.4 s more)
+        for (int dy = -1; dy <= 1; ++dy)
             lit += texture(shadow_map, vec3(c.xy + vec2(dx, dy) * texel, c.z - bias));
-    return lit / 25.0;
+    return lit / 9.0;
 }
 
 void main() {

@@ -269,6 +269,42 @@ def plot_tcp_path(motions, filename, ideal_paths, planned_tolerance=None, execut
 
 
 # --- smoothness comparison -----------------------------------------------------------------------
+def _check_methods(methods, impulses):
+    """{label: (t, v, a, j)} validated, and the joint count n."""
+    data = {}
+    n = None
+    for label, (t, v, a, j) in methods.items():
+        t = _array(f"methods[{label!r}] t", t, 1)
+        v = _array(f"methods[{label!r}] velocities", v, 2, n)
+        n = v.shape[1]
+        a = None if a is None else _array(f"methods[{label!r}] accelerations", a, 2, n)
+        j = None if j is None else _array(f"methods[{label!r}] jerks", j, 2, n)
+        for name, x in (("velocities", v), ("accelerations", a), ("jerks", j)):
+            if x is not None:
+                _same_length(f"methods[{label!r}] t", t, f"methods[{label!r}] {name}", x)
+        if (a is None or j is None) and label not in impulses:
+            raise InvalidInput(f"methods[{label!r}] has no accelerations / jerks and no impulses entry")
+        data[label] = (t, v, a, j)
+    return data, n
+
+
+def _draw_impulses(ax, row, tk, dv, color):
+    """Arrows for Dirac impulses of area ``dv`` (K,) at ``tk`` (K,) s: acceleration (row 1) or, as up / down
+    doublets, jerk (row 2); their height is a fixed share of the axis (not to scale)."""
+    lo, hi = ax.get_ylim()
+    reach = 0.85 if row == 1 else 0.45      # share of the axis above / below 0 an arrow spans
+    size = np.where(dv > 0, reach * max(hi, 0.0), reach * min(lo, 0.0)) * (dv != 0)
+    for tt, h in zip(tk, size):
+        if h == 0:
+            continue
+        # jerk: the derivative of an impulse, a doublet (up then down for a positive jump)
+        ends = [(tt, h)] if row == 1 else [(tt - 0.004, h), (tt + 0.004, -h)]
+        for x, y in ends:
+            ax.annotate("", xy=(x, y), xytext=(x, 0.0),
+                        arrowprops=dict(arrowstyle="-|>", color=color, lw=0.9, mutation_scale=7))
+    ax.set_ylim(lo, hi)
+
+
 def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=None, joints=None,
                                     title="Interpolation of the same waypoints", impulses=None, max_jerk=None):
     """Velocity, acceleration and jerk per joint for several interpolations of the same waypoints.
@@ -294,20 +330,7 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
     if not methods:
         raise InvalidInput("methods is empty: need at least one interpolation to plot")
     impulses = dict(impulses or {})
-    data = {}
-    n = None
-    for label, (t, v, a, j) in methods.items():
-        t = _array(f"methods[{label!r}] t", t, 1)
-        v = _array(f"methods[{label!r}] velocities", v, 2, n)
-        n = v.shape[1]
-        a = None if a is None else _array(f"methods[{label!r}] accelerations", a, 2, n)
-        j = None if j is None else _array(f"methods[{label!r}] jerks", j, 2, n)
-        for name, x in (("velocities", v), ("accelerations", a), ("jerks", j)):
-            if x is not None:
-                _same_length(f"methods[{label!r}] t", t, f"methods[{label!r}] {name}", x)
-        if (a is None or j is None) and label not in impulses:
-            raise InvalidInput(f"methods[{label!r}] has no accelerations / jerks and no impulses entry")
-        data[label] = (t, v, a, j)
+    data, n = _check_methods(methods, impulses)
     labels = _joint_labels(joint_names, n)
     joints = list(range(n)) if joints is None else [int(i) for i in joints]
     for i in joints:
@@ -338,19 +361,9 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
             ax = axes[row, col]
             lo, hi = ax.get_ylim()
             for m, label in enumerate(data):
-                if label not in impulses:
-                    continue
-                tk, dv = (np.asarray(x, float) for x in impulses[label])
-                color = METHOD_COLORS[m % len(METHOD_COLORS)]
-                size = np.sign(dv[:, i]) * 0.85 * (hi if row == 1 else 0.5 * hi)
-                for tt, h in zip(tk, size):
-                    if h == 0:
-                        continue
-                    ends = [(tt, h)] if row == 1 else [(tt - 0.004, h), (tt + 0.004, -h)]
-                    for x, y in ends:
-                        ax.annotate("", xy=(x, y), xytext=(x, 0.0),
-                                    arrowprops=dict(arrowstyle="-|>", color=color, lw=0.9, mutation_scale=7))
-            ax.set_ylim(lo, hi)
+                if label in impulses:
+                    tk, dv = (np.asarray(x, float) for x in impulses[label])
+                    _draw_impulses(ax, row, tk, dv[:, i], METHOD_COLORS[m % len(METHOD_COLORS)])
             if row == 2 and limit is not None:
                 for sign in (1, -1):
                     ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
