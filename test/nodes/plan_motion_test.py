@@ -15,7 +15,7 @@ import yaml
 
 from industrial_motion.errors import MoveItErrorCode
 from industrial_motion.model.kinematics import fk
-from industrial_motion.ros.conversions import pose_from_matrix
+from industrial_motion.ros.conversions import matrix_from_pose, pose_from_matrix
 from industrial_motion.ros.params import robot_from_params
 from industrial_motion.srv import PlanMotion, PlanMotionRequest
 from sensor_msgs.msg import JointState
@@ -96,6 +96,16 @@ class PlanMotionAnswers(unittest.TestCase):
         self.assertAlmostEqual(summary.path_length, 0.1, delta=1e-3)
         self.assertAlmostEqual(summary.max_tcp_speed, 0.2, delta=0.002)
         self.assertEqual(list(summary.warnings), [])
+
+    def test_a_relative_goal_with_the_kept_orientation_ends_at_the_offset_start_pose(self):
+        req = PlanMotionRequest(motion_type=PlanMotionRequest.LIN, relative_position=True, keep_orientation=True,
+                                start_state=JointState(name=list(self.model.joint_names), position=Q0))
+        req.goal_pose.pose.position.y = 0.1  # orientation left (0, 0, 0, 0): not read with keep_orientation
+        res = self.plan(req)
+        self.assertEqual(res.error_code, MoveItErrorCode.SUCCESS, res.error_message)
+        expected = fk(self.model, np.array(Q0))
+        expected[:3, 3] += [0.0, 0.1, 0.0]
+        np.testing.assert_allclose(matrix_from_pose(res.cartesian_path.poses[-1]), expected, atol=1e-6)
 
     def test_the_readme_rosservice_example_answers_success_in_a_few_lines(self):
         with open(os.path.join(REPO, "README.md")) as f:
