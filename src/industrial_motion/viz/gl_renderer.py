@@ -31,7 +31,7 @@ from OpenGL import GL, osmesa  # noqa: E402
 
 from industrial_motion.errors import InvalidInput  # noqa: E402
 from industrial_motion.viz.meshes import sphere_mesh, tube_triangles  # noqa: E402
-from industrial_motion.viz.snapshot import OPAQUE_ALPHA, RenderStyle, _look_at  # noqa: E402
+from industrial_motion.viz.snapshot import OPAQUE_ALPHA, RenderStyle, look_at  # noqa: E402
 
 MARKER_SPHERE_STACKS = 12                     # latitude bands of a marker sphere (many per image)
 SHADOW_MAP_SIZE = 1024                        # texels per side of the shadow depth map (2048: +0.1 s, no visible gain)
@@ -361,7 +361,7 @@ class OffscreenRenderer:
         centre = 0.5 * (lo + hi)
         radius = max(0.5 * np.linalg.norm(hi - lo), 1e-3)
         up = np.array([0.0, 0.0, 1.0]) if abs(key_dir[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
-        view = _look_at(centre + key_dir * 2.0 * radius, centre, up)
+        view = look_at(centre + key_dir * 2.0 * radius, centre, up)
         return _ortho(radius, radius, 0.5 * radius, 3.5 * radius) @ view
 
 

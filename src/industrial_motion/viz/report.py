@@ -28,7 +28,7 @@ import numpy as np
 
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
-from industrial_motion.viz.series import interpolate_set, motion_series, series_max
+from industrial_motion.viz.series import motion_series, series_max
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
 RAD_TO_DEG = 180.0 / np.pi
@@ -542,5 +542,5 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
 
 
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
-           "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "write_report", "interpolate_set", "result_name",
+           "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "write_report", "result_name",
            "Tolerances", "tolerances_for", "mark"]

@@ -169,7 +169,7 @@ class Camera:
 
     def view_matrix(self):
         """Return (4, 4) ``camera_M_base`` in the OpenGL convention (camera looks down its -z)."""
-        return _look_at(np.asarray(self.eye, dtype=float), np.asarray(self.target, dtype=float),
+        return look_at(np.asarray(self.eye, dtype=float), np.asarray(self.target, dtype=float),
                         np.asarray(self.up, dtype=float))
 
     def projection_matrix(self):
@@ -511,7 +511,7 @@ def load_scene_shapes(path, color=OBSTACLE_COLOR):
     return obstacle_shapes(scene["obstacles"], colors)
 
 
-def _look_at(eye, target, up):
+def look_at(eye, target, up):
     """(4, 4) view matrix ``camera_M_base`` (gluLookAt): camera at ``eye`` (m) looking at ``target``."""
     f = target - eye
     f /= np.linalg.norm(f)
