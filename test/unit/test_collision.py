@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import yaml
 
-from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, config_dir, default_acm_path
+from industrial_motion.planning.acm import (AllowedCollisionMatrix, DisabledPair, adjacent_link_pairs, config_dir,
+                                            default_acm_path)
 from industrial_motion.planning.acm_generation import generate_allowed_collision_matrix
-from industrial_motion.planning.collision import CollisionScene, Obstacle, adjacent_link_pairs, load_scene_yaml
+from industrial_motion.planning.collision import CollisionScene, Obstacle, load_scene_yaml
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics.kdl import link_poses_kdl
 from industrial_motion.model.robot import load_robot, robot_paths
@@ -112,7 +113,7 @@ def test_obstacle_allowed_links_are_not_checked(model):
 def test_adjacent_links_are_allowed_to_touch_by_default_and_collide_without_acm(model):
     scene = CollisionScene(model)
     assert {frozenset((p.link1, p.link2)) for p in scene.acm.pairs} == {
-        frozenset(p) for p in adjacent_link_pairs(model)}
+        frozenset(p) for p in adjacent_link_pairs(model, scene.robot_shapes)}
     assert not scene.in_collision(np.zeros(6))
     bare = CollisionScene(model, acm=AllowedCollisionMatrix())
     assert bare.in_collision(np.zeros(6))  # link_1's axis-2 housing overlaps link_2
@@ -202,7 +203,7 @@ def test_acm_yaml_round_trip_and_reason_validation(tmp_path):
 
 def test_generator_classifies_pairs_like_the_setup_assistant(model):
     gen = generate_allowed_collision_matrix(model, samples=1000, seed=3)
-    for a, b in adjacent_link_pairs(model):
+    for a, b in adjacent_link_pairs(model, CollisionScene(model).robot_shapes):
         assert gen.acm.reason(a, b) == "Adjacent"
     for pair, count in gen.collision_counts.items():
         reason = gen.acm.reason(*pair)
@@ -271,7 +272,7 @@ def test_stl_mesh_collision_geometry_matches_the_equivalent_box(tmp_path, binary
     from types import SimpleNamespace
 
     from industrial_motion.planning.collision import load_stl, robot_collision_shapes
-    from industrial_motion.model.robot import Shape
+    from industrial_motion.model.urdf import Shape
 
     path = tmp_path / "cube.stl"
     _cube_stl(path, 0.05, binary)
@@ -296,7 +297,7 @@ def test_unsupported_robot_geometry_is_a_model_error(tmp_path):
 
     from industrial_motion.planning.collision import robot_collision_shapes
     from industrial_motion.errors import RobotModelError
-    from industrial_motion.model.robot import Shape
+    from industrial_motion.model.urdf import Shape
 
     dae = SimpleNamespace(link_names=("a",), collision={"a": (Shape("mesh", (1, 1, 1), np.eye(4), None, "x.dae"),)})
     with pytest.raises(RobotModelError, match="link 'a' collision mesh 'x.dae': only STL is supported"):

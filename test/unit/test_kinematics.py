@@ -25,7 +25,8 @@ from industrial_motion.model.kinematics import (
 )
 from industrial_motion.model.kinematics.fk import STACKED_BATCH_MAX, joint_axes_batch
 from industrial_motion.model.kinematics.kdl import jacobian_kdl, link_poses_kdl
-from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, NotOrthoParallel
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
+from industrial_motion.model.kinematics.opw_geometry import NotOrthoParallel
 from industrial_motion.model.kinematics.ik_kdl import KdlIk
 from industrial_motion.model.kinematics.pose import pose_errors
 from industrial_motion.model.robot import load_robot, robot_paths
@@ -33,6 +34,9 @@ from industrial_motion.model.robot import load_robot, robot_paths
 ROBOTS = ("irb120", "ur5")
 ROUND_TRIP_POSES = 1000
 ROUND_TRIP_TOLERANCE = 1e-9  # m and rad
+#: s, budget of a KDL solve expected to succeed: it bounds only poses that need random restarts,
+#: and is generous because one attempt took 0.45 s at load average 27-32 on 2 CPUs.
+KDL_TEST_BUDGET = 5.0
 
 
 @pytest.fixture(scope="module", params=ROBOTS)
@@ -204,12 +208,12 @@ def test_solve_ik_round_trip_on_1000_random_reachable_poses(model):
     """FK(IK(x)) = x to 1e-9 m / 1e-9 rad from a mid-limits seed.
 
     IRB 120: analytic nearest branch.  UR5: KDL LMA + Gauss-Newton polish with seeded random
-    restarts (solve_ik's fallback), given a generous budget so the test does not depend on load.
+    restarts (solve_ik's fallback), with KDL_TEST_BUDGET per pose.
     """
     q = random_configurations(model, ROUND_TRIP_POSES, 10)
     poses = fk_batch(model, q)
     seed = model.mid_limits()
-    solutions = np.array([solve_ik(model, p, seed, timeout=1.0) for p in poses])
+    solutions = np.array([solve_ik(model, p, seed, timeout=KDL_TEST_BUDGET) for p in poses])
     dp, dr = pose_errors(fk_batch(model, solutions), poses)
     worst = int(np.argmax(np.maximum(dp, dr)))
     assert dp.max() < ROUND_TRIP_TOLERANCE and dr.max() < ROUND_TRIP_TOLERANCE, (
@@ -224,7 +228,7 @@ def test_solve_ik_round_trip_at_and_near_the_wrist_singularity(model, q5):
     q = random_configurations(model, 100 if model.derived.analytic_ik is not None else 20, 21)
     q[:, 4] = q5
     poses = fk_batch(model, q)
-    solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=1.0) for p in poses])
+    solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=KDL_TEST_BUDGET) for p in poses])
     dp, dr = pose_errors(fk_batch(model, solutions), poses)
     assert dp.max() < ROUND_TRIP_TOLERANCE and dr.max() < ROUND_TRIP_TOLERANCE, (dp.max(), dr.max())
 
@@ -233,7 +237,7 @@ def test_solve_ik_round_trip_with_the_elbow_stretched(model):
     q = random_configurations(model, 100 if model.derived.analytic_ik is not None else 20, 22)
     q[:, 2] = model.derived.analytic_ik.geometry.psi3 if model.derived.analytic_ik is not None else 0.0
     poses = fk_batch(model, q)
-    solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=1.0) for p in poses])
+    solutions = np.array([solve_ik(model, p, model.mid_limits(), timeout=KDL_TEST_BUDGET) for p in poses])
     dp, dr = pose_errors(fk_batch(model, solutions), poses)
     assert dp.max() < ROUND_TRIP_TOLERANCE and dr.max() < ROUND_TRIP_TOLERANCE, (dp.max(), dr.max())
 
@@ -247,7 +251,7 @@ def test_solve_ik_from_the_generating_configuration_returns_it(model):
 def test_solve_ik_batch_matches_round_trip(model):
     q = random_configurations(model, 100, 12)
     poses = fk_batch(model, q)
-    sol, found = solve_ik_batch(model, poses, np.broadcast_to(model.mid_limits(), q.shape), timeout=1.0)
+    sol, found = solve_ik_batch(model, poses, np.broadcast_to(model.mid_limits(), q.shape), timeout=KDL_TEST_BUDGET)
     assert found.all()
     dp, dr = pose_errors(fk_batch(model, sol), poses)
     assert dp.max() < ROUND_TRIP_TOLERANCE and dr.max() < ROUND_TRIP_TOLERANCE
@@ -389,7 +393,7 @@ def test_kdl_solutions_respect_joint_limits_and_tolerance(model, solver):
     poses = fk_batch(model, q)
     solved = 0
     for pose in poses:
-        result = ik.solve(pose, model.mid_limits(), timeout=0.2)
+        result = ik.solve(pose, model.mid_limits(), timeout=KDL_TEST_BUDGET)
         if result.success:
             solved += 1
             assert model.within_limits(result.q)
@@ -406,7 +410,7 @@ def test_nr_jl_meets_a_1e10_tolerance_from_a_nearby_seed_without_restarts(model)
     poses = fk_batch(model, q)
     first_attempt = 0
     for pose, qi in zip(poses, q):
-        result = ik.solve(pose, np.clip(qi + 0.05, model.lower, model.upper), timeout=0.2)
+        result = ik.solve(pose, np.clip(qi + 0.05, model.lower, model.upper), timeout=KDL_TEST_BUDGET)
         assert result.success and model.within_limits(result.q)
         dp, dr = pose_errors(fk(model, result.q)[None], pose[None])
         assert dp[0] <= 1e-10 and dr[0] <= 1e-10
@@ -571,6 +575,6 @@ def test_analytic_solver_refuses_a_wrist_whose_axes_do_not_meet():
     assert model.derived.analytic_ik is None
     # solve_ik falls back to KDL for it
     pose = fk(model, np.array([0.1, 0.2, -0.3, 0.4, 0.5, 0.6]))
-    q = solve_ik(model, pose, model.mid_limits(), timeout=1.0)
+    q = solve_ik(model, pose, model.mid_limits(), timeout=KDL_TEST_BUDGET)
     dp, dr = pose_errors(fk(model, q)[None], pose[None])
     assert dp[0] < ROUND_TRIP_TOLERANCE and dr[0] < ROUND_TRIP_TOLERANCE

@@ -7,20 +7,17 @@ import numpy as np
 import pytest
 
 from industrial_motion.errors import InvalidInput, JointLimitViolation, RobotModelError
+from industrial_motion.model.limits import LIMIT_TOLERANCE
 from industrial_motion.model.robot import (
-    LIMIT_TOLERANCE,
     PACKAGE_ROOT,
     InvalidRobotConfig,
-    MalformedUrdf,
     MeshNotFound,
-    MissingLink,
-    NonSerialRobot,
-    TipNotDownstream,
     load_robot,
     load_robot_from_xml,
     resolve_mesh_path,
     robot_paths,
 )
+from industrial_motion.model.urdf import MalformedUrdf, MissingLink, NonSerialRobot, TipNotDownstream
 
 ROBOTS = ("irb120", "ur5")
 

@@ -17,15 +17,13 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
 import yaml
-from lxml import etree
 
 from industrial_motion.errors import InvalidInput, RobotModelError
-from industrial_motion.model import rotations
+from industrial_motion.model import urdf
 from industrial_motion.model.kinematics.derived import DerivedKinematics
 from industrial_motion.model.kinematics.fk import build_fk_tables
 from industrial_motion.model.kinematics.kdl import kdl_chain_from_joints
@@ -45,26 +43,6 @@ ROBOTS = {
 
 #: Tolerance on the norm of a URDF joint axis before normalisation (dimensionless).
 AXIS_NORM_TOLERANCE = 1e-9
-
-#: URDF joint types this serial-chain model accepts.
-MOVABLE_JOINT_TYPES = ("revolute", "continuous", "prismatic")
-
-
-class MalformedUrdf(RobotModelError):
-    """The URDF text is not valid XML or violates the URDF schema."""
-
-
-class NonSerialRobot(RobotModelError):
-    """The URDF is not a tree with one serial planning chain (loop, several parents/roots, branch joints)."""
-
-
-class MissingLink(RobotModelError):
-    """A link named by the configuration or a joint does not exist in the URDF."""
-
-
-class TipNotDownstream(RobotModelError):
-    """The planning group's tip link is not a descendant of its base link."""
-
 
 class MeshNotFound(RobotModelError):
     """A URDF mesh URI names a package that is not found, or a file missing from its package."""
@@ -92,50 +70,6 @@ class CartesianLimits:
     max_trans_dec: float
     max_rot_vel: float
     max_trans_jerk: float = math.inf
-
-
-@dataclass(frozen=True, eq=False)
-class Shape:
-    """A primitive attached to a link (URDF ``<visual>`` or ``<collision>``).
-
-    Attributes
-    ----------
-    kind : {"box", "cylinder", "sphere", "mesh"}
-    size : tuple of float, m. box: (x, y, z) edge lengths; cylinder: (radius, length), axis
-        along the shape's z; sphere: (radius,); mesh: the (x, y, z) scale.
-    link_M_shape : (4, 4) array, pose of the shape in its link frame.
-    rgba : tuple of 4 float in [0, 1], or None (no material; collision shapes).
-    mesh_filename : str or None, only for kind "mesh".
-    """
-
-    kind: str
-    size: tuple
-    link_M_shape: np.ndarray
-    rgba: tuple | None = None
-    mesh_filename: str | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class ChainJoint:
-    """One URDF joint on the base -> tip chain.
-
-    Attributes
-    ----------
-    name : str
-    type : {"revolute", "prismatic", "fixed"} ("continuous" is stored as "revolute")
-    parent_link, child_link : str
-    parent_M_joint : (4, 4) array, the URDF ``<origin>`` (m).
-    axis : (3,) unit vector in the joint frame (zeros for fixed joints).
-    index : int, position of the joint in ``RobotModel.joint_names``, -1 if fixed.
-    """
-
-    name: str
-    type: str
-    parent_link: str
-    child_link: str
-    parent_M_joint: np.ndarray
-    axis: np.ndarray
-    index: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -370,55 +304,34 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
 
     Raises
     ------
-    MalformedUrdf, NonSerialRobot, MissingLink, TipNotDownstream, InvalidRobotConfig
+    MalformedUrdf, NonSerialRobot, MissingLink, TipNotDownstream (industrial_motion.model.urdf), InvalidRobotConfig
     """
-    robot = _parse_urdf(urdf_xml)
+    robot = urdf.parse_urdf(urdf_xml)
     if not isinstance(config, dict):
         raise InvalidRobotConfig(f"robot config must be a mapping, got {type(config).__name__}")
     group = _require(config, "planning_group", dict)
     base_link = _require(group, "base_link", str, "planning_group.")
     tip_link = _require(group, "tip_link", str, "planning_group.")
 
-    urdf_joints = _check_tree(robot)
+    urdf_joints = urdf.check_tree(robot)
     links = {link.name: link for link in robot.links}
     for role, link in (("base_link", base_link), ("tip_link", tip_link)):
         if link not in links:
-            raise MissingLink(f"planning_group.{role} {link!r} is not a link of URDF robot {robot.name!r}; links: {sorted(links)}")
+            raise urdf.MissingLink(f"planning_group.{role} {link!r} is not a link of URDF robot {robot.name!r}; links: {sorted(links)}")
 
-    chain = _chain_joints(urdf_joints, base_link, tip_link)
-    _check_serial(urdf_joints, chain, base_link)
+    chain = urdf.chain_joints(urdf_joints, base_link, tip_link)
+    urdf.check_serial(urdf_joints, chain, base_link)
 
-    movable = [j for j in chain if j.type in MOVABLE_JOINT_TYPES]
+    movable = [j for j in chain if j.type in urdf.MOVABLE_JOINT_TYPES]
     if not movable:
-        raise NonSerialRobot(f"chain {base_link!r} -> {tip_link!r} has no movable joint")
+        raise urdf.NonSerialRobot(f"chain {base_link!r} -> {tip_link!r} has no movable joint")
     joint_names = tuple(j.name for j in movable)
     limits = _require(config, "joint_limits", dict)
     lower, upper, vmax, amax, jmax = _joint_limits(movable, limits)
 
-    chain_joints = []
-    index = 0
-    for j in chain:
-        origin = _origin_matrix(j.origin)
-        if j.type in MOVABLE_JOINT_TYPES:
-            axis = np.array(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-            norm = float(np.linalg.norm(axis))
-            if not norm > AXIS_NORM_TOLERANCE:
-                raise MalformedUrdf(f"joint {j.name!r} has axis {axis.tolist()} of zero length")
-            axis = axis / norm
-            kind = "prismatic" if j.type == "prismatic" else "revolute"
-            chain_joints.append(ChainJoint(j.name, kind, j.parent, j.child, _frozen(origin), _frozen(axis), index))
-            index += 1
-        else:
-            chain_joints.append(ChainJoint(j.name, "fixed", j.parent, j.child, _frozen(origin), _frozen(np.zeros(3)), -1))
+    chain_joints = urdf.chain_joints_of(chain)
     link_names = (base_link,) + tuple(j.child for j in chain)
-
-    materials = {m.name: m for m in (robot.materials or []) if m.name}
-    visual = {}
-    collision = {}
-    for name in link_names:
-        link = links[name]
-        visual[name] = tuple(_shape(v, materials) for v in link.visuals if v.geometry is not None)
-        collision[name] = tuple(_shape(c, None) for c in link.collisions if c.geometry is not None)
+    visual, collision = urdf.link_shapes(robot, link_names)
 
     return RobotModel(
         name=str(config.get("robot_name", robot.name)),
@@ -431,17 +344,11 @@ def load_robot_from_xml(urdf_xml: str, config: dict) -> RobotModel:
         servo_period=_servo_period(config),
         urdf_xml=urdf_xml,
         config=config,
-        chain_joints=tuple(chain_joints),
-        visual=MappingProxyType(visual),
-        collision=MappingProxyType(collision),
-        kdl_chain=kdl_chain_from_joints(tuple(chain_joints)),
+        chain_joints=chain_joints,
+        visual=visual,
+        collision=collision,
+        kdl_chain=kdl_chain_from_joints(chain_joints),
     )
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 def _require(mapping, key, kind, prefix=""):
@@ -451,90 +358,6 @@ def _require(mapping, key, kind, prefix=""):
     if not isinstance(value, kind):
         raise InvalidRobotConfig(f"robot config field {prefix}{key} = {value!r} is not a {kind.__name__}")
     return value
-
-
-def _parse_urdf(urdf_xml: str):
-    from urdf_parser_py import urdf
-    from urdf_parser_py.xml_reflection.core import ParseError, Path
-
-    if not isinstance(urdf_xml, str) or not urdf_xml.strip():
-        raise MalformedUrdf("URDF text is empty")
-    try:
-        root = etree.fromstring(urdf_xml.encode("utf-8"))
-    except etree.XMLSyntaxError as exc:
-        raise MalformedUrdf(f"URDF is not well-formed XML: {exc}") from exc
-    if root.tag != "robot":
-        raise MalformedUrdf(f"URDF root element is <{root.tag}>, expected <robot>")
-    try:
-        robot = urdf.URDF.from_xml(root, Path(urdf.URDF.XML_REFL.tag, tree=etree.ElementTree(root)))
-    except (ParseError, ValueError, TypeError, KeyError, AttributeError, AssertionError) as exc:
-        raise MalformedUrdf(f"URDF does not follow the URDF schema: {exc}") from exc
-    names = [link.name for link in robot.links]
-    duplicate = sorted({n for n in names if names.count(n) > 1})
-    if duplicate:
-        raise MalformedUrdf(f"URDF defines links {duplicate} more than once")
-    jnames = [j.name for j in robot.joints]
-    duplicate = sorted({n for n in jnames if jnames.count(n) > 1})
-    if duplicate:
-        raise MalformedUrdf(f"URDF defines joints {duplicate} more than once")
-    for j in robot.joints:
-        if j.type in ("revolute", "prismatic") and j.limit is None:
-            raise MalformedUrdf(f"{j.type} joint {j.name!r} has no <limit> element (URDF requires one)")
-        if j.type in ("floating", "planar"):
-            raise NonSerialRobot(f"joint {j.name!r} is {j.type}; only revolute, continuous, prismatic and fixed joints form a serial arm")
-    return robot
-
-
-def _check_tree(robot):
-    """Check that joints form a tree over existing links; return {child_link: joint}."""
-    links = {link.name for link in robot.links}
-    parent_joint = {}
-    for j in robot.joints:
-        for role, link in (("parent", j.parent), ("child", j.child)):
-            if link not in links:
-                raise MissingLink(f"joint {j.name!r} names {role} link {link!r}, which the URDF does not define")
-        if j.child in parent_joint:
-            raise NonSerialRobot(
-                f"link {j.child!r} is the child of joints {parent_joint[j.child].name!r} and {j.name!r} (closed loop)"
-            )
-        parent_joint[j.child] = j
-    roots = sorted(links - set(parent_joint))
-    if len(roots) != 1:
-        raise NonSerialRobot(f"URDF must have exactly one root link, found {roots or 'none (cycle)'}")
-    for start in parent_joint:
-        seen = {start}
-        link = start
-        while link in parent_joint:
-            link = parent_joint[link].parent
-            if link in seen:
-                raise NonSerialRobot(f"joints form a cycle through link {link!r}")
-            seen.add(link)
-    return parent_joint
-
-
-def _chain_joints(parent_joint, base_link, tip_link):
-    chain = []
-    link = tip_link
-    while link != base_link:
-        if link not in parent_joint:
-            raise TipNotDownstream(f"tip_link {tip_link!r} is not downstream of base_link {base_link!r}")
-        joint = parent_joint[link]
-        chain.append(joint)
-        link = joint.parent
-    if not chain:
-        raise TipNotDownstream(f"tip_link {tip_link!r} equals base_link; the chain has no joint")
-    return chain[::-1]
-
-
-def _check_serial(parent_joint, chain, base_link):
-    """Every movable joint of the URDF must lie on the base -> tip chain."""
-    on_chain = {j.name for j in chain}
-    for j in parent_joint.values():
-        if j.type in MOVABLE_JOINT_TYPES and j.name not in on_chain:
-            raise NonSerialRobot(
-                f"movable joint {j.name!r} ({j.parent!r} -> {j.child!r}) is not on the chain from "
-                f"{base_link!r} to {chain[-1].child!r}: the robot is not a single serial arm"
-            )
 
 
 def _positive(value, what):
@@ -601,37 +424,3 @@ def _servo_period(config):
     if "servo_period" not in config:
         raise InvalidRobotConfig("robot config has no field servo_period")
     return _positive(config["servo_period"], "servo_period")
-
-
-def _origin_matrix(origin) -> np.ndarray:
-    m = np.eye(4)
-    if origin is not None:
-        xyz = origin.xyz if origin.xyz is not None else (0.0, 0.0, 0.0)
-        rpy = origin.rpy if origin.rpy is not None else (0.0, 0.0, 0.0)
-        m[:3, :3] = rotations.rpy_matrix(*rpy)
-        m[:3, 3] = xyz
-    return m
-
-
-def _shape(element, materials):
-    g = element.geometry
-    kind = type(g).__name__.lower()
-    mesh_filename = None
-    if kind == "box":
-        size = tuple(float(x) for x in g.size)
-    elif kind == "cylinder":
-        size = (float(g.radius), float(g.length))
-    elif kind == "sphere":
-        size = (float(g.radius),)
-    elif kind == "mesh":
-        size = tuple(float(x) for x in (g.scale or (1.0, 1.0, 1.0)))
-        mesh_filename = g.filename
-    else:
-        raise MalformedUrdf(f"unsupported geometry {type(g).__name__}")
-    rgba = None
-    if materials is not None and getattr(element, "material", None) is not None:
-        mat = element.material
-        color = mat.color if mat.color is not None else (materials.get(mat.name).color if mat.name in materials else None)
-        if color is not None:
-            rgba = tuple(float(x) for x in color.rgba)
-    return Shape(kind, size, _frozen(_origin_matrix(element.origin)), rgba, mesh_filename)

@@ -89,3 +89,22 @@ class AllowedCollisionMatrix:
         doc = dict(header or {})
         doc["disable_collisions"] = [{"link1": p.link1, "link2": p.link2, "reason": p.reason} for p in self.pairs]
         return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120)
+
+
+def adjacent_link_pairs(model, shapes):
+    """Pairs of chain links with geometry joined by one joint, links without geometry skipped over.
+
+    This is MoveIt Setup Assistant's "Adjacent": a link and the nearest ancestor that has geometry.
+    ``shapes``: the robot's collision shapes (``CollisionScene.robot_shapes``), each with its link ``name``.
+    """
+    with_geometry = {s.name for s in shapes}
+    pairs = []
+    chain = list(model.link_names)
+    for k, link in enumerate(chain):
+        if link not in with_geometry:
+            continue
+        for parent in reversed(chain[:k]):
+            if parent in with_geometry:
+                pairs.append((parent, link))
+                break
+    return pairs

@@ -6,8 +6,8 @@ import numpy as np
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics import link_poses_batch
-from industrial_motion.planning.acm import AllowedCollisionMatrix
-from industrial_motion.planning.collision import CollisionScene, adjacent_link_pairs
+from industrial_motion.planning.acm import AllowedCollisionMatrix, adjacent_link_pairs
+from industrial_motion.planning.collision import CollisionScene
 
 ALWAYS_IN_COLLISION_FRACTION = 0.95  # MoveIt Setup Assistant: colliding in >= 95 % of the samples = "Always"
 DEFAULT_ACM_SAMPLES = 10_000  # random configurations sampled by generate_allowed_collision_matrix

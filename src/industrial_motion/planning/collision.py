@@ -26,7 +26,7 @@ from industrial_motion.errors import InvalidInput, RobotModelError
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import link_poses_batch
 from industrial_motion.model.robot import resolve_mesh_path
-from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, default_acm_path
+from industrial_motion.planning.acm import AllowedCollisionMatrix, DisabledPair, adjacent_link_pairs, default_acm_path
 
 DEFAULT_MOTION_RESOLUTION = 0.01  # rad: largest joint step between two checked states of a motion (max norm)
 SHAPES = ("box", "cylinder", "sphere")
@@ -581,23 +581,3 @@ def load_scene_yaml(path):
     resolution = doc.get("motion_check_resolution")
     return {"obstacles": obstacles, "motion_check_resolution": None if resolution is None else float(resolution),
             "raw": doc}
-
-
-def adjacent_link_pairs(model, shapes=None):
-    """Pairs of chain links with geometry joined by one joint, links without geometry skipped over.
-
-    This is MoveIt Setup Assistant's "Adjacent": a link and the nearest ancestor that has geometry.
-    """
-    if shapes is None:
-        shapes, _ = robot_collision_shapes(model)
-    with_geometry = {s.name for s in shapes}
-    pairs = []
-    chain = list(model.link_names)
-    for k, link in enumerate(chain):
-        if link not in with_geometry:
-            continue
-        for parent in reversed(chain[:k]):
-            if parent in with_geometry:
-                pairs.append((parent, link))
-                break
-    return pairs

@@ -216,62 +216,70 @@ class _IkAlongPath:
         """
         seeds = np.asarray(seeds, dtype=float)
         chained = seeds.ndim == 1
-        if self.analytic is None:
-            out, seed = [], seeds if chained else None
-            for k, (pose, index) in enumerate(zip(poses, indices)):
-                seed_k = seed if chained else seeds[k]
-                if self._kdl is not None:
-                    q = self._kdl.solve(pose, seed_k, KDL_TIMEOUT).q
-                    if q is None:
-                        raise _failure(PathUnreachable(f"waypoint {index}: KDL found no IK solution within the "
-                                                       f"joint limits from the previous waypoint"), k, out)
-                else:
-                    try:
-                        q = solve_ik(self.model, pose, seed_k)
-                    except UnreachablePose as err:
-                        raise _failure(PathUnreachable(f"waypoint {index}: no IK solution ({err})"), k, out) from None
-                q = np.asarray(q, dtype=float)
-                out.append(q)
-                seed = q
-            Q = np.stack(out)
-        else:
-            reference = np.broadcast_to(seeds, (len(poses), len(seeds) if chained else seeds.shape[1]))
-            q, valid = self.analytic.solve_batch(poses, reference)
-            q, valid = np.asarray(q, dtype=float), np.asarray(valid, dtype=bool)
-            branches = np.asarray(self.analytic.branch)
-            slots = np.flatnonzero(branches == self.branch)  # the branch's 2π-equivalent slots
-            valid_b = valid[:, slots]
-            missing = np.isnan(q[:, slots[0]]).any(axis=1)
-            failed = missing | ~valid_b.any(axis=1)
-            Q = q[np.arange(len(q)), slots[np.argmax(valid_b, axis=1)]]  # a valid slot per waypoint
-            if failed.any():
-                k = int(np.argmax(failed))
-                solved = _unwrap(Q[:k], seeds) if chained else Q[:0]
-                others = sorted(set(branches[valid[k]].tolist()) - {self.branch})
-                if missing[k] and not others:
-                    raise _failure(PathUnreachable(
-                        f"waypoint {indices[k]}: position {np.round(poses[k, :3, 3], 6).tolist()} m has no IK "
-                        f"solution on any branch"), k, solved)
-                if missing[k]:
-                    raise _failure(BranchChange(
-                        f"waypoint {indices[k]}: no IK solution on the start branch {self.branch}; the pose is "
-                        f"reachable only on branches {others}, a branch change is not allowed within a LIN/CIRC"),
-                        k, solved)
-                previous = solved if chained else seeds[k:k + 1]
-                history = np.vstack([seeds[None] if chained else seeds[k:k + 1], previous])
-                joint_text = self._limit_joint_text(history)
-                if others:
-                    raise _failure(BranchChange(
-                        f"waypoint {indices[k]}: the start branch {self.branch} leaves the joint limits ({joint_text}); "
-                        f"the pose is within the limits only on branches {others}, a branch change is not allowed "
-                        f"within a LIN/CIRC"), k, solved)
-                raise _failure(PathJointLimit(
-                    f"waypoint {indices[k]}: no IK solution within the joint limits on the start branch "
-                    f"{self.branch} ({joint_text})"), k, solved)
-            return _unwrap(Q, seeds) if chained else Q + 2.0 * np.pi * np.round((seeds - Q) / (2.0 * np.pi))
+        Q = self._solve_numeric(poses, seeds, indices) if self.analytic is None else \
+            self._solve_analytic(poses, seeds, indices)
         if chained:
             return _unwrap(Q, seeds)
         return Q + 2.0 * np.pi * np.round((seeds - Q) / (2.0 * np.pi))
+
+    def _solve_numeric(self, poses, seeds, indices):
+        """KDL (ik="kdl") or solve_ik per waypoint, chained or per-row seeded; (M, n) rad, not unwrapped."""
+        chained = seeds.ndim == 1
+        out, seed = [], seeds if chained else None
+        for k, (pose, index) in enumerate(zip(poses, indices)):
+            seed_k = seed if chained else seeds[k]
+            if self._kdl is not None:
+                q = self._kdl.solve(pose, seed_k, KDL_TIMEOUT).q
+                if q is None:
+                    raise _failure(PathUnreachable(f"waypoint {index}: KDL found no IK solution within the "
+                                                   f"joint limits from the previous waypoint"), k, out)
+            else:
+                try:
+                    q = solve_ik(self.model, pose, seed_k)
+                except UnreachablePose as err:
+                    raise _failure(PathUnreachable(f"waypoint {index}: no IK solution ({err})"), k, out) from None
+            q = np.asarray(q, dtype=float)
+            out.append(q)
+            seed = q
+        return np.stack(out)
+
+    def _solve_analytic(self, poses, seeds, indices):
+        """Every waypoint on the start branch in one batch; (M, n) rad, not unwrapped."""
+        chained = seeds.ndim == 1
+        reference = np.broadcast_to(seeds, (len(poses), len(seeds) if chained else seeds.shape[1]))
+        q, valid = self.analytic.solve_batch(poses, reference)
+        q, valid = np.asarray(q, dtype=float), np.asarray(valid, dtype=bool)
+        branches = np.asarray(self.analytic.branch)
+        slots = np.flatnonzero(branches == self.branch)  # the branch's 2π-equivalent slots
+        valid_b = valid[:, slots]
+        missing = np.isnan(q[:, slots[0]]).any(axis=1)
+        failed = missing | ~valid_b.any(axis=1)
+        Q = q[np.arange(len(q)), slots[np.argmax(valid_b, axis=1)]]  # a valid slot per waypoint
+        if failed.any():
+            k = int(np.argmax(failed))
+            solved = _unwrap(Q[:k], seeds) if chained else Q[:0]
+            others = sorted(set(branches[valid[k]].tolist()) - {self.branch})
+            if missing[k] and not others:
+                raise _failure(PathUnreachable(
+                    f"waypoint {indices[k]}: position {np.round(poses[k, :3, 3], 6).tolist()} m has no IK "
+                    f"solution on any branch"), k, solved)
+            if missing[k]:
+                raise _failure(BranchChange(
+                    f"waypoint {indices[k]}: no IK solution on the start branch {self.branch}; the pose is "
+                    f"reachable only on branches {others}, a branch change is not allowed within a LIN/CIRC"),
+                    k, solved)
+            previous = solved if chained else seeds[k:k + 1]
+            history = np.vstack([seeds[None] if chained else seeds[k:k + 1], previous])
+            joint_text = self._limit_joint_text(history)
+            if others:
+                raise _failure(BranchChange(
+                    f"waypoint {indices[k]}: the start branch {self.branch} leaves the joint limits ({joint_text}); "
+                    f"the pose is within the limits only on branches {others}, a branch change is not allowed "
+                    f"within a LIN/CIRC"), k, solved)
+            raise _failure(PathJointLimit(
+                f"waypoint {indices[k]}: no IK solution within the joint limits on the start branch "
+                f"{self.branch} ({joint_text})"), k, solved)
+        return Q
 
 
 class _Labels:

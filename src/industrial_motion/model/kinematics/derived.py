@@ -21,7 +21,8 @@ import numpy as np
 
 from industrial_motion.model.kinematics.fk import joint_axes_batch
 from industrial_motion.model.kinematics.ik import KDL_ORIENTATION_TOLERANCE, KDL_POSITION_TOLERANCE
-from industrial_motion.model.kinematics.ik_analytic import AnalyticIk, NotOrthoParallel
+from industrial_motion.model.kinematics.ik_analytic import AnalyticIk
+from industrial_motion.model.kinematics.opw_geometry import NotOrthoParallel
 from industrial_motion.model.kinematics.ik_kdl import KdlIk
 from industrial_motion.model.kinematics.jacobian import manipulability_batch, singularity_structure
 

@@ -113,12 +113,13 @@ def manipulability(model, q) -> float:
     return float(manipulability_batch(model, q[None, :])[0])
 
 
-def _closest_points(p1, u1, p2, u2):
-    """Closest points of two lines (point, unit direction); (None, None) if parallel."""
+def closest_points(p1, u1, p2, u2, parallel_tolerance=PARALLEL_LINES_TOLERANCE):
+    """Closest points of two lines (point, unit direction), m; (None, None) if parallel
+    (``1 - (u1 . u2)^2 < parallel_tolerance``)."""
     w = p1 - p2
     b = float(u1 @ u2)
     denom = 1.0 - b * b
-    if denom < PARALLEL_LINES_TOLERANCE:
+    if denom < parallel_tolerance:
         return None, None
     d, e = float(u1 @ w), float(u2 @ w)
     s = (b * e - d) / denom
@@ -146,8 +147,8 @@ def singularity_structure(model):
         u, o, _ = joint_axes(model, np.zeros(6))
         if np.linalg.norm(np.cross(u[1], u[2])) < INTERSECTION_TOLERANCE:
             spherical = False
-            c45 = _closest_points(o[3], u[3], o[4], u[4])
-            c56 = _closest_points(o[4], u[4], o[5], u[5])
+            c45 = closest_points(o[3], u[3], o[4], u[4])
+            c56 = closest_points(o[4], u[4], o[5], u[5])
             if c45[0] is not None and c56[0] is not None:
                 spherical = bool(
                     np.linalg.norm(c45[0] - c45[1]) < INTERSECTION_TOLERANCE
@@ -177,10 +178,10 @@ def singularity(model, q) -> SingularityReport:
         if wrist_sin < PARALLEL_AXES_TOLERANCE:
             kinds.add("wrist")
         if structure.spherical_wrist:
-            distal = decoupling = _closest_points(o[3], u[3], o[4], u[4])[0]
+            distal = decoupling = closest_points(o[3], u[3], o[4], u[4])[0]
         else:
             distal = o[3]
-            decoupling = _closest_points(o[4], u[4], o[5], u[5])[0]
+            decoupling = closest_points(o[4], u[4], o[5], u[5])[0]
         # elbow: distal point in the plane through axis 2 that contains axis 3
         to3 = o[2] - o[1]
         to3 = to3 - (to3 @ u[1]) * u[1]
