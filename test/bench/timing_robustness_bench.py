@@ -4,11 +4,11 @@
 Paths (IRB 120 limits from config/robot.yaml, seeded): random walks of 2-200 waypoints inside the
 joint position limits, each step 0.01-0.5 rad long in a random direction, with corners up to 180°
 (a quarter of the paths turn back on their last step: a full reversal). Each path is timed by
-``time_parameterize`` (the acceleration-only solver and the jerk-limited one), then stopped by
+``time_parameterize`` (the acceleration-only solver, or with ``--jerk`` the jerk-limited one), then stopped by
 ``stop_along_path`` at a uniformly random instant. The table gives the count of failures per
 exception kind (0 expected) and the CPU time per path.
 
-Run: ``source deps/env.sh && python3 test/bench/timing_robustness_bench.py [paths]``
+Run: ``source deps/env.sh && python3 test/bench/timing_robustness_bench.py [paths] [--jerk]``
 """
 import collections
 import multiprocessing
@@ -45,14 +45,15 @@ def random_walk(rng, limits):
     return np.array(q)
 
 
-def run_one(seed):
+def run_one(job):
     """Time and stop random path ``seed``: (failure kind or None, message, CPU s) per call."""
+    seed, jerk_limited = job
     rng = np.random.default_rng(seed)
     q = random_walk(rng, MODEL.limits)
     out = {}
     t0 = time.process_time()
     try:
-        tp = time_parameterize(q, MODEL)
+        tp = time_parameterize(q, MODEL, jerk_limited=jerk_limited)
         out["time_parameterize"] = (None, "", time.process_time() - t0)
     except Exception as exc:  # noqa: BLE001 - the bench counts every failure by kind
         out["time_parameterize"] = (type(exc).__name__, str(exc)[:200], time.process_time() - t0)
@@ -71,13 +72,15 @@ MODEL = load_robot(*robot_paths())
 
 def main():
     paths = int(sys.argv[1]) if len(sys.argv) > 1 else PATHS
+    jerk_limited = "--jerk" in sys.argv
     failures = {"time_parameterize": collections.Counter(), "stop_along_path": collections.Counter()}
     calls = collections.Counter()
     cpu = collections.defaultdict(float)
     examples = {}
     wall = time.perf_counter()
     with multiprocessing.Pool(WORKERS) as pool:
-        for seed, out in pool.imap_unordered(run_one, range(paths), chunksize=16):
+        for seed, out in pool.imap_unordered(run_one, [(seed, jerk_limited) for seed in range(paths)],
+                                              chunksize=16):
             for name, (kind, msg, dt) in out.items():
                 calls[name] += 1
                 cpu[name] += dt
@@ -85,7 +88,8 @@ def main():
                     failures[name][kind] += 1
                     examples.setdefault((name, kind), (seed, msg))
     wall = time.perf_counter() - wall
-    print(f"{paths} random joint paths (2-200 waypoints, corners up to 180 deg), IRB 120 limits; "
+    solver = "jerk-limited" if jerk_limited else "acceleration-only"
+    print(f"{solver} solver, {paths} random joint paths (2-200 waypoints, corners up to 180 deg), IRB 120 limits; "
           f"{WORKERS} processes, {wall:.0f} s wall")
     print(f"| {'call':<20} | {'calls':>6} | {'failures':>8} | {'by kind':<40} | {'CPU ms / call':>13} |")
     print(f"|{'-' * 22}|{'-' * 8}|{'-' * 10}|{'-' * 42}|{'-' * 15}|")

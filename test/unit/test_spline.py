@@ -235,3 +235,27 @@ def test_splines_need_two_waypoints(cls):
     wp = JointTrajectory(NAMES[:2], [0.5], [[1.0, 2.0]], [[0.0, 0.0]], [[0.0, 0.0]])
     with pytest.raises(InvalidInput, match="2 waypoints"):
         cls.from_waypoints(wp)
+
+
+def test_peak_magnitudes_are_the_analytic_peaks_of_a_minimum_jerk_quintic():
+    from industrial_motion.timing.spline import peak_magnitudes
+    # rest to rest over 1 m in 1 s: q = 10t³ - 15t⁴ + 6t⁵
+    q = QuinticSegments.from_arrays(np.array([0.0, 1.0]), np.array([[0.0], [1.0]]), np.zeros((2, 1)),
+                                    np.zeros((2, 1)))
+    np.testing.assert_allclose(peak_magnitudes(q, 1), [1.875], rtol=1e-12)  # at t = 1/2
+    np.testing.assert_allclose(peak_magnitudes(q, 2), [10.0 / np.sqrt(3.0)], rtol=1e-12)  # t = 1/2 ∓ √3/6
+    np.testing.assert_allclose(peak_magnitudes(q, 3), [60.0], rtol=1e-12)  # at the ends
+
+
+def test_peak_magnitudes_bound_a_dense_sampling_of_random_quintics_and_reach_it():
+    from industrial_motion.timing.spline import peak_magnitudes
+    rng = np.random.default_rng(4)
+    t = np.cumsum(np.concatenate([[0.0], rng.uniform(0.001, 0.01, 30)]))
+    q = QuinticSegments.from_arrays(t, rng.normal(size=(31, 3)), rng.normal(size=(31, 3)) * 50,
+                                    rng.normal(size=(31, 3)) * 1e4)
+    dense = q.sample(np.linspace(t[0], t[-1], 400001))
+    for order, values in ((1, dense.velocities), (2, dense.accelerations), (3, dense.jerks)):
+        sampled = np.abs(values).max(axis=0)
+        peak = peak_magnitudes(q, order)
+        assert np.all(peak >= sampled * (1 - 1e-12))
+        np.testing.assert_allclose(peak, sampled, rtol=1e-3)  # the sampling misses up to snap · 0.4 µs

@@ -8,6 +8,9 @@ import pytest
 import scipy.interpolate
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+import toppra  # the oracle: a broken install must fail the test, never skip it
+import toppra.algorithm
+import toppra.constraint
 
 from industrial_motion.errors import InvalidInput, TimingError
 from industrial_motion.model.limits import JointLimits
@@ -144,9 +147,6 @@ def test_waypoints_sampled_at_the_servo_period_replay_exactly_through_quintic_se
 
 
 def test_duration_is_within_one_percent_of_toppra_on_the_same_spline():
-    toppra = pytest.importorskip("toppra")
-    import toppra.algorithm
-    import toppra.constraint
     for seed in range(5):
         q = random_path(seed, k=8)
         tp = time_parameterize(q, LIMITS)
@@ -488,3 +488,76 @@ def test_cartesian_constraint_from_poses_measures_path_length_and_rotation(lin):
     np.testing.assert_allclose(cart.tcp_path_length, jp.s - jp.s[0], atol=1e-9)
     np.testing.assert_allclose(cart.rotation_angle, jp.angle - jp.angle[0], atol=1e-6)
     assert cart.speed_limit == 0.5
+
+
+# ---------------------------------------------------------------------- jerk-limited timing
+
+JMAX = AMAX / 0.04
+JERK_LIMITS = JointLimits(VMAX, AMAX, max_jerk=JMAX)
+
+
+def assert_jerk_limited(traj, vmax, amax, jmax, period=PERIOD):
+    """v / a / j within the limits at every sample, acceleration continuous (steps ≤ j·period), rest
+    at both ends, and a quintic through the samples peaking within the limits between them."""
+    from industrial_motion.timing.spline import QuinticSegments, peak_magnitudes
+    s = sample_at_period(traj, period)
+    tol = 1.0 + LIMIT_CHECK_RTOL
+    assert np.all(np.abs(s.velocities) <= vmax * tol)
+    assert np.all(np.abs(s.accelerations) <= amax * tol)
+    assert np.all(np.abs(s.jerks) <= jmax * tol)
+    steps = np.abs(np.diff(s.accelerations, axis=0))
+    assert np.all(steps <= jmax * np.diff(s.t)[:, None] * tol)
+    np.testing.assert_allclose(s.velocities[[0, -1]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(s.accelerations[[0, -1]], 0.0, atol=1e-9)
+    quintic = QuinticSegments.from_arrays(s.t, s.positions, s.velocities, s.accelerations)
+    for order, limit in ((1, vmax), (2, amax), (3, jmax)):
+        assert np.all(peak_magnitudes(quintic, order) <= limit * tol), order
+    return s
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 7])
+def test_jerk_limited_random_paths_stay_within_v_a_j_with_continuous_acceleration(seed):
+    q = random_path(seed, k=7)
+    fast = time_parameterize(q, JERK_LIMITS)
+    tp = time_parameterize(q, JERK_LIMITS, jerk_limited=True)
+    s = assert_jerk_limited(tp.trajectory, VMAX, AMAX, JMAX)
+    np.testing.assert_allclose(s.positions[-1], q[-1], atol=1e-9)
+    # on the path: every sample is a point of the geometric path
+    s_path = tp.trajectory.path_state(s.t)[0]
+    np.testing.assert_allclose(tp.path(s_path), s.positions, atol=1e-12)
+    # never faster than the acceleration-only optimum, and not much slower
+    assert fast.duration <= tp.duration <= 1.25 * fast.duration
+    np.testing.assert_allclose(tp.waypoints.positions, q, atol=1e-6)
+
+
+def test_jerk_limited_timing_is_rest_to_rest_and_needs_jerk_limits():
+    q = random_path(3, k=4)
+    with pytest.raises(InvalidInput, match="rest to rest"):
+        time_parameterize(q, JERK_LIMITS, start_velocity=np.full(6, 0.01), jerk_limited=True)
+    with pytest.raises(InvalidInput, match="max_jerk"):
+        time_parameterize(q, LIMITS, jerk_limited=True)
+
+
+def test_stop_of_a_jerk_limited_motion_ends_at_rest_on_the_path_within_limits():
+    q = random_path(5, k=6)
+    tp = time_parameterize(q, JERK_LIMITS, jerk_limited=True)
+    for t in np.linspace(0.0, tp.duration, 7):
+        stop = stop_along_path(tp, t)
+        s = assert_within_limits(stop, VMAX, AMAX)
+        np.testing.assert_allclose(s.velocities[-1], 0.0, atol=1e-12)
+        np.testing.assert_allclose(tp.path(stop.path_state(s.t)[0]), s.positions, atol=1e-12)
+        np.testing.assert_allclose(s.positions[0], tp.trajectory.sample(t).positions[0], atol=1e-9)
+
+
+# (at 1.0 m/s the 0.5 m line is mostly ramps: the jerk-limited ones leave no cruise at mid-path)
+@pytest.mark.parametrize("v", [0.1, 0.25, 0.5])
+def test_jerk_limited_lin_cruises_at_the_commanded_speed(robot, lin, v):
+    jp, _, _ = lin
+    cart = CartesianConstraint.from_joint_path(jp, v, robot.cartesian_limits, robot)
+    tp = time_parameterize(jp.positions, robot, cartesian=cart, jerk_limited=True)
+    limits = robot.limits
+    s = assert_jerk_limited(tp.trajectory, limits.max_velocity, limits.max_acceleration, limits.max_jerk)
+    speed = np.linalg.norm(tcp_twist(robot, s)[:, :3], axis=1)
+    assert speed.max() <= v * (1 + 1e-3)
+    cruise = speed[(s.t > 0.35 * tp.duration) & (s.t < 0.65 * tp.duration)]
+    np.testing.assert_allclose(cruise, v, rtol=1e-3)

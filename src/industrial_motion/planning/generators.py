@@ -83,6 +83,9 @@ class PlannerConfig:
         server's 1 kHz fine interpolation falls on the samples, so the time-optimal profile is
         played exactly; coarser samples make the quintic overshoot the TOPP acceleration steps
         (measured up to 21 % above the limit at 2 ms for an IRB 120 PTP).
+    jerk_limited : bool
+        Time the path jerk-limited (continuous acceleration within the robot's ``max_jerk``,
+        ``timing.jerk``; default) or time-optimal under velocity and acceleration limits only.
     """
 
     default_tcp_speed: float = 0.25
@@ -91,6 +94,7 @@ class PlannerConfig:
     default_planning_time: float = 1.0
     ptp_max_joint_step: float = 0.1
     output_period: float = 0.001
+    jerk_limited: bool = True
 
 
 @dataclass(frozen=True)
@@ -204,7 +208,7 @@ class TrajectoryGenerator(abc.ABC):
                               0.0, "start state already at the joint goal")
         positions, constraint, tcp_poses, detail = self._plan(request, info)
         timed = time_parameterize(positions, self.model, info.velocity_scaling, info.acceleration_scaling,
-                                  cartesian=constraint)
+                                  cartesian=constraint, jerk_limited=self.config.jerk_limited)
         samples = sample_at_period(timed.trajectory, self.config.output_period)
         trajectory = JointTrajectory(self.model.joint_names, samples.t - samples.t[0], samples.positions,
                                      samples.velocities, samples.accelerations)

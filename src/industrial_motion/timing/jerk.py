@@ -8,9 +8,9 @@ Method. With a moving average of width ``T`` over time,
           \\dddot s = \\frac{s̈_a(t) - s̈_a(t-T)}{T},
 
 the path acceleration ``s̈`` becomes continuous (``ṡ_a`` is) and the path jerk is bounded by the
-steps of the bang-bang ``s̈_a`` divided by ``T``: with ``T = max_j a_j / j_j`` a step from rest to
-full acceleration gives the joint jerk limit exactly, as a jerk-limited trapezoid ramps its
-acceleration in ``a / j``. The joint motion ``q(s(t))`` stays on the C2 path:
+steps of the bang-bang ``s̈_a`` divided by ``T``: with ``T = 2 max_j a_j / j_j`` the switch from full
+acceleration to full deceleration gives the joint jerk limit, as a jerk-limited profile ramps its
+acceleration from +a to -a in ``2a / j`` (a start from rest then ramps in half the jerk limit). The joint motion ``q(s(t))`` stays on the C2 path:
 ``q̇ = q' ṡ``, ``q̈ = q' s̈ + q'' ṡ²`` (continuous), ``q⃛ = q' s⃛ + 3 q'' ṡ s̈ + q''' ṡ³``.
 The timing is cut at every interior rest of ``s_a`` (a stop at a sharp corner) and each rest-to-rest
 piece is averaged on its own, so the motion still stops exactly there with zero acceleration.
@@ -20,24 +20,27 @@ never fails on a valid path), it is closed form (no LP / QP iterations, unlike j
 by sequential linear programming), and the moving average of the time-optimal profile is the
 classic construction of a jerk-limited profile (a box filter turns a trapezoidal velocity profile
 into an S-curve, its duration grows by ``T`` per rest-to-rest piece, as the time-optimal jerk-limited
-profile grows by ``a / j``). The average does not know the limits, so every limit (joint velocity,
+profile grows by about ``a / j``). The average does not know the limits, so every limit (joint velocity,
 acceleration, jerk and the Cartesian constraints) is verified on the result every
 ``VERIFY_PERIOD``; where one is exceeded, the limits of the grid intervals the window drew from are
 tightened and the acceleration-only timing is solved again (at most ``JERK_ROUNDS`` times), and a
 last uniform time stretch by ``k`` (velocities ÷ k, accelerations ÷ k², jerks ÷ k³) makes the
-remaining excess zero.
+remaining excess zero. Last, the quintics that the fine interpolation draws through the samples
+every ``FINE_PERIOD`` are checked for their true peaks between samples
+(:func:`~industrial_motion.timing.spline.peak_magnitudes`), stretching further where they exceed.
 """
 import numpy as np
 
-from industrial_motion.errors import InvalidInput
 from industrial_motion.timing.grid import PathAt
+from industrial_motion.timing.spline import QuinticSegments, peak_magnitudes
 from industrial_motion.timing.topp import solve_fastest
-from industrial_motion.timing.trajectory import (JointTrajectory, KinematicState, as_positive_limits, hold_outside,
-                                                 sample_times, stack_samples)
+from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajectory, KinematicState, as_positive_limits, hold_outside,
+                                                 sample_at_period, sample_times, stack_samples)
 
 #: Rounds of verify → tighten → solve again before the final uniform time stretch.
 JERK_ROUNDS = 6
 #: Sampling period of the check of every limit in the tightening rounds, s.
+WINDOW_FACTOR = 2.0
 ROUND_PERIOD = 1e-3
 #: Relative margin below every limit that the rounds aim for (the peaks between their samples are
 #: up to j·ROUND_PERIOD / 2a ≈ 1 % of an acceleration higher; the final stretch covers the rest).
@@ -49,6 +52,12 @@ VERIFY_PERIOD = 2.5e-4
 #: Relative margin kept below every limit by the final time stretch (covers peaks between the
 #: verification samples: at most j·VERIFY_PERIOD² / 8 of an acceleration, far below it).
 JERK_MARGIN = 1e-4
+#: Period of the fine interpolation whose quintics through the samples are checked, s (the bus period).
+FINE_PERIOD = 1e-3
+#: Stretch rounds until the quintics through the samples every FINE_PERIOD peak within the limits.
+FINE_ROUNDS = 10
+#: Relative extra stretch of each of those rounds.
+FINE_STEP = 2e-3
 #: An interior grid point whose ṡ_a² is below this (rad²/s²) is a rest: the timing is cut there.
 REST_X = 1e-18
 
@@ -199,12 +208,12 @@ def _window_counts(traj, t, grid):
 
 
 def smoothing_window(max_acceleration, max_jerk):
-    """Width ``T = max_j a_j / j_j`` (s) of the moving average: the time a jerk-limited joint needs
-    to ramp its acceleration from 0 to its limit."""
-    return float(np.max(np.asarray(max_acceleration) / np.asarray(max_jerk)))
+    """Width ``T = WINDOW_FACTOR · max_j a_j / j_j`` (s) of the moving average: the time a
+    jerk-limited joint needs to ramp its acceleration from +a to -a (the bang-bang switch)."""
+    return WINDOW_FACTOR * float(np.max(np.asarray(max_acceleration) / np.asarray(max_jerk)))
 
 
-def solve_jerk_limited(path, constraints, grid, max_jerk, window):
+def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, max_jerk):
     """Jerk-limited timing of ``path`` on ``grid`` within ``constraints`` and the joint jerk limit.
 
     Parameters
@@ -212,8 +221,8 @@ def solve_jerk_limited(path, constraints, grid, max_jerk, window):
     path : GeometricPath
     constraints : sequence of PathConstraint (as :func:`~industrial_motion.timing.topp.solve_fastest`)
     grid : (N + 1,) array, rad
-    max_jerk : (n,) array, rad/s³, > 0
-    window : float, s, > 0 — width of the moving average (:func:`smoothing_window`)
+    max_velocity, max_acceleration, max_jerk : (n,) arrays, rad/s, rad/s², rad/s³, > 0 — the joint
+        limits (also in ``constraints``), against which the fine interpolation is checked
 
     Returns
     -------
@@ -222,26 +231,51 @@ def solve_jerk_limited(path, constraints, grid, max_jerk, window):
     brakes in its controllable sets).
     """
     max_jerk = as_positive_limits("max_jerk", max_jerk, path.dof)
-    if not (np.isfinite(window) and window > 0.0):
-        raise InvalidInput(f"smoothing window = {window} s must be a finite value > 0")
+    window = smoothing_window(max_acceleration, max_jerk)
     scale = None
     for _ in range(JERK_ROUNDS):
         solution = solve_fastest(path, constraints, grid, scale=scale)
+        grid = solution.grid  # (halved where the solve needed it)
         traj = SmoothedPathTrajectory(path, solution, window)
         t, speed, acc, jerk = limit_ratios(traj, constraints, max_jerk, ROUND_PERIOD)
         # each kind of limit scales with a tightening λ of the intervals the window drew from as
-        # speed λ, acceleration λ..λ², jerk λ..λ³: λ = 1 / ratio, and at least ROUND_STEP
-        worst = np.maximum(np.maximum(speed, acc), jerk)
-        over = worst > 1.0 - ROUND_MARGIN
+        # speed λ, acceleration λ..λ², jerk λ..λ³: λ = 1 / ratio. Accelerations and jerks get a
+        # margin and at least ROUND_STEP; speeds (a cruise at a limit stays one) exactly what they need
+        fast = speed > 1.0 + LIMIT_CHECK_RTOL
+        steep = np.maximum(acc, jerk) > 1.0 - ROUND_MARGIN
+        over = fast | steep
         if not over.any():
             break
+        lam = np.ones(t.shape[0])
+        lam[fast] = (1.0 - LIMIT_CHECK_RTOL) / speed[fast]
+        lam[steep] = np.minimum(lam[steep], np.minimum((1.0 - ROUND_MARGIN) / np.maximum(acc, jerk)[steep],
+                                                       1.0 - ROUND_STEP))
         intervals = window_intervals(traj, t[over], solution.grid)
-        per_sample = np.repeat(np.minimum((1.0 - ROUND_MARGIN) / worst[over], 1.0 - ROUND_STEP),
-                               _window_counts(traj, t[over], solution.grid))
+        per_sample = np.repeat(lam[over], _window_counts(traj, t[over], solution.grid))
         factor = np.ones(grid.shape[0] - 1)
         np.minimum.at(factor, intervals, per_sample)
         scale = solution.scale * factor
-    return traj.with_stretch(stretch_for(*limit_ratios(traj, constraints, max_jerk)[1:])), solution
+    traj = traj.with_stretch(stretch_for(*limit_ratios(traj, constraints, max_jerk)[1:]))
+    return _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk), solution
+
+
+def _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk):
+    """``traj`` stretched (further, where needed) so that the quintics drawn through its samples
+    every ``FINE_PERIOD`` (QuinticSegments, the trajectory server's fine interpolation) peak within
+    the joint velocity, acceleration and jerk limits between the samples, not only at them."""
+    stretch = traj.stretch
+    for _ in range(FINE_ROUNDS):
+        traj = traj.with_stretch(stretch)
+        s = sample_at_period(traj, FINE_PERIOD)
+        quintic = QuinticSegments.from_arrays(s.t, s.positions, s.velocities, s.accelerations)
+        ratio = max(float(np.max(peak_magnitudes(quintic, 1) / max_velocity)),
+                    float(np.sqrt(np.max(peak_magnitudes(quintic, 2) / max_acceleration))),
+                    float(np.cbrt(np.max(peak_magnitudes(quintic, 3) / max_jerk)))) / (1.0 - JERK_MARGIN)
+        if ratio <= 1.0:
+            break
+        # the samples move with the stretch, and so does the quintics' overshoot: step past it
+        stretch *= ratio * (1.0 + FINE_STEP)
+    return traj
 
 
 def knot_waypoints(traj, names, period=VERIFY_PERIOD):

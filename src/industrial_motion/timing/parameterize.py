@@ -11,7 +11,7 @@ from industrial_motion.errors import InvalidInput
 from industrial_motion.timing.constraints import (JointAccelerationConstraint, JointVelocityConstraint,
                                                   PathConstraint)
 from industrial_motion.timing.grid import BoundaryStateOffPath, GridSolution, make_grid
-from industrial_motion.timing.jerk import SmoothedPathTrajectory, knot_waypoints, smoothing_window, solve_jerk_limited
+from industrial_motion.timing.jerk import SmoothedPathTrajectory, knot_waypoints, solve_jerk_limited
 from industrial_motion.timing.path import GeometricPath, chord_tangent
 from industrial_motion.timing.spline import validate_scaling
 from industrial_motion.timing.topp import solve_fastest
@@ -162,7 +162,7 @@ def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, accelera
     all_constraints.extend(c.scaled(vs, acs) for c in constraints)
     grid, knot_index = make_grid(path.knots, grid_intervals)
     if jerk_limited:
-        trajectory, solution = solve_jerk_limited(path, all_constraints, grid, jmax, smoothing_window(amax, jmax))
+        trajectory, solution = solve_jerk_limited(path, all_constraints, grid, vmax, amax, jmax)
         timed = knot_waypoints(trajectory, names)
     else:
         solution = solve_fastest(path, all_constraints, grid, sd0 ** 2, sd1 ** 2, u_first)

@@ -142,6 +142,66 @@ class PiecewisePolynomial:
         return right - left
 
 
+#: Uniform samples per piece from which :func:`peak_magnitudes` starts its Newton iterations.
+PEAK_SAMPLES = 5
+#: Newton iterations on the derivative's root in :func:`peak_magnitudes` (quadratic convergence).
+PEAK_NEWTON_STEPS = 6
+
+
+def _piece_values(coefficients, tau):
+    """Values (S, M, n) of pieces with ascending coefficients (S, d + 1, n) at local times (S, M) s."""
+    out = np.zeros(tau.shape + coefficients.shape[2:])
+    for k in range(coefficients.shape[1] - 1, -1, -1):
+        out = out * tau[:, :, None] + coefficients[:, None, k]
+    return out
+
+
+def peak_magnitudes(trajectory, order):
+    """True peak of ``|d^order q / dt^order|`` of every joint over a PiecewisePolynomial (for instance
+    QuinticSegments through a trajectory's samples), between its knots, not only at them.
+
+    Each piece is sampled at ``PEAK_SAMPLES`` uniform points; from the largest, Newton's method on
+    the root of the next derivative (``q^(order+1)(τ) = 0``, ``PEAK_NEWTON_STEPS`` steps, clipped
+    to the piece) lands on the extremum, whose value is the peak unless a piece end is larger.
+
+    Parameters
+    ----------
+    trajectory : PiecewisePolynomial
+    order : int, 0..3 (position, velocity, acceleration, jerk)
+
+    Returns
+    -------
+    (n,) array, rad/s^order — peak magnitude per joint
+    """
+    order = int(order)
+    if not 0 <= order <= 3:
+        raise InvalidInput(f"order = {order} must be 0, 1, 2 or 3")
+    c = [trajectory._derivative(order + k) for k in range(3)]
+    h = np.diff(trajectory.breakpoints) if trajectory.breakpoints.shape[0] > 1 else np.zeros(1)
+    h = np.maximum(h[:c[0].shape[0]], 0.0)
+    tau = h[:, None] * np.linspace(0.0, 1.0, PEAK_SAMPLES)[None, :]
+    values = np.abs(_piece_values(c[0], tau))  # (S, M, n)
+    peak = values.max(axis=1)
+    t = np.take_along_axis(tau[:, :, None].repeat(values.shape[2], axis=2), values.argmax(axis=1)[:, None, :],
+                           axis=1)[:, 0, :]  # (S, n)
+    for _ in range(PEAK_NEWTON_STEPS):
+        f1 = _joint_values(c[1], t)
+        f2 = _joint_values(c[2], t)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = np.where(np.abs(f2) > 0.0, f1 / np.where(f2 == 0.0, 1.0, f2), 0.0)
+        t = np.clip(t - step, 0.0, h[:, None])
+    peak = np.maximum(peak, np.abs(_joint_values(c[0], t)))
+    return peak.max(axis=0)
+
+
+def _joint_values(coefficients, t):
+    """Values (S, n) of pieces (S, d + 1, n) at per-joint local times ``t`` (S, n)."""
+    out = np.zeros(t.shape)
+    for k in range(coefficients.shape[1] - 1, -1, -1):
+        out = out * t + coefficients[:, k]
+    return out
+
+
 def quintic_coefficients(duration, p0, v0, a0, p1, v1, a1):
     """Coefficients (6, n), ascending in local time, of the quintic matching position, velocity and
     acceleration at both ends of ``[0, duration]`` (paper Eq. 8-10 with general boundary values).

@@ -41,7 +41,7 @@ def stop_along_path(timed_path, t):
                                    f"non-zero speed, no path is left to stop on")
         return _resting(traj, traj.end_time, traj.grid[-1])
     t = max(t, traj.start_time)
-    s, sd, _ = traj.path_state(np.array([t]))
+    s, sd = traj.path_state(np.array([t]))[:2]
     s0, x0 = float(s[0]), float(sd[0]) ** 2
     if x0 == 0.0:
         return _resting(traj, t, s0)

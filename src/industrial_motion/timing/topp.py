@@ -52,6 +52,8 @@ TIGHTEN_EXPONENT = 3.0
 #: Smallest factor by which one round tightens an interval (a limit that vanishes at the collocation
 #: points would otherwise drive its interval's limits to zero).
 TIGHTEN_FLOOR = 0.5
+#: Times the grid is halved and the solve tried again when it fails on a grid.
+GRID_REFINEMENTS = 2
 #: Maximum number of solve → verify → tighten rounds.
 MAX_TIGHTEN_ROUNDS = 12
 #: Relative excess over a limit accepted by the verification (round-off level, far below the 1e-6
@@ -397,11 +399,22 @@ def solve_fastest(path, constraints, grid, x_start=0.0, x_end=0.0, u_first=None,
     Raises
     ------
     UnreachableSpeed
-        ``x_start`` / ``x_end`` beyond what the limits allow.
+        ``x_start`` / ``x_end`` beyond what the limits allow (on the grid and on
+        ``GRID_REFINEMENTS`` successive halvings of it, which are tried when a solve fails).
     """
     n = grid.shape[0] - 1
     scale = np.ones(n) if scale is None else np.array(scale, dtype=float)
-    return _tighten(_FastestRound(path, constraints, grid, x_start, x_end, u_first), scale, n)
+    for refinement in range(GRID_REFINEMENTS + 1):
+        try:
+            return _tighten(_FastestRound(path, constraints, grid, x_start, x_end, u_first), scale.copy(),
+                            grid.shape[0] - 1)
+        except TimingError as exc:
+            # a discretisation that strands the motion (rest at both ends of an interval) or whose
+            # tightening does not converge is not a property of the path: solve on a finer grid
+            if refinement == GRID_REFINEMENTS:
+                raise exc
+        grid = np.sort(np.concatenate([grid, 0.5 * (grid[:-1] + grid[1:])]))
+        scale = np.repeat(scale, 2)
 
 
 def solve_brake(path, constraints, grid, x_start, scale=None):
