@@ -103,8 +103,7 @@ def _path_speed_from(name, velocity, tangent):
 def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, acceleration_scaling=1.0,
                       cartesian=None, start_velocity=None, end_velocity=None, start_acceleration=None,
                       constraints=(), grid_intervals=DEFAULT_GRID_INTERVALS, jerk_limited=False):
-    """Timing of a joint path within joint (and Cartesian) limits: time-optimal under velocity and
-    acceleration limits, or jerk-limited (continuous acceleration, rest to rest).
+    """Timing of a joint path within joint (and Cartesian) limits: time-optimal under v / a, or jerk-limited.
 
     Parameters
     ----------
@@ -120,8 +119,7 @@ def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, accelera
         imposed on the first grid interval (the normal component is set by the path curvature)
     constraints : sequence of PathConstraint — further constraints
     grid_intervals : int — about this many grid intervals (at least one per waypoint interval)
-    jerk_limited : bool — also within the limits' ``max_jerk`` (:mod:`industrial_motion.timing.jerk`);
-        rest to rest only
+    jerk_limited : bool — also within ``max_jerk``, rest to rest (:mod:`industrial_motion.timing.jerk`)
 
     Returns
     -------
@@ -146,20 +144,12 @@ def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, accelera
     names = tuple(limits.joint_names)
     if len(names) != n:
         raise InvalidInput(f"waypoints have {n} joints but joint_names has {len(names)}")
-    v0 = np.zeros(n) if start_velocity is None else as_finite_array("start_velocity", start_velocity, shape=(n,))
-    v1 = np.zeros(n) if end_velocity is None else as_finite_array("end_velocity", end_velocity, shape=(n,))
-    a0 = None if start_acceleration is None else as_finite_array("start_acceleration", start_acceleration,
-                                                                  shape=(n,))
-    if jerk_limited and (np.any(v0 != 0.0) or np.any(v1 != 0.0) or a0 is not None):
-        raise InvalidInput("the jerk-limited timing is rest to rest: start_velocity, end_velocity and "
-                           "start_acceleration must be left unset (use jerk_limited=False)")
+    v0, v1, a0 = _boundary_inputs(n, start_velocity, end_velocity, start_acceleration, jerk_limited)
     if q.shape[0] < 2:
         raise InvalidInput(f"waypoints has {q.shape[0]} point(s); a path needs at least 2")
     path, sd0, sd1, u_first = _path_through(q, v0, v1, a0)
     all_constraints = [JointVelocityConstraint(vmax), JointAccelerationConstraint(amax)]
-    if cartesian is not None:
-        all_constraints.append(cartesian.scaled(vs, acs))
-    all_constraints.extend(c.scaled(vs, acs) for c in constraints)
+    all_constraints.extend(c.scaled(vs, acs) for c in ((cartesian,) if cartesian else ()) + tuple(constraints))
     grid, knot_index = make_grid(path.knots, grid_intervals)
     if jerk_limited:
         trajectory, solution = solve_jerk_limited(path, all_constraints, grid, vmax, amax, jmax)
@@ -170,6 +160,18 @@ def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, accelera
         timed = _waypoints_at_knots(path, solution, knot_index, names)
     return TimedPath(trajectory, timed, path, tuple(all_constraints), solution, vmax, amax, int(grid_intervals),
                      jmax)
+
+
+def _boundary_inputs(n, start_velocity, end_velocity, start_acceleration, jerk_limited):
+    """Boundary velocities (n,) rad/s (rest by default) and start acceleration (n,) rad/s² or None."""
+    v0 = np.zeros(n) if start_velocity is None else as_finite_array("start_velocity", start_velocity, shape=(n,))
+    v1 = np.zeros(n) if end_velocity is None else as_finite_array("end_velocity", end_velocity, shape=(n,))
+    a0 = None if start_acceleration is None else as_finite_array("start_acceleration", start_acceleration,
+                                                                  shape=(n,))
+    if jerk_limited and (np.any(v0 != 0.0) or np.any(v1 != 0.0) or a0 is not None):
+        raise InvalidInput("the jerk-limited timing is rest to rest: start_velocity, end_velocity and "
+                           "start_acceleration must be left unset (use jerk_limited=False)")
+    return v0, v1, a0
 
 
 def _scaled_limits(limits, n, velocity_scaling, acceleration_scaling, jerk_limited):
