@@ -63,11 +63,6 @@ REBUILD_MARGIN_CYCLES = 2
 MAX_BUILDS = 4
 
 
-def _as_clock(cycle):
-    """A bus cycle (int) or a callable returning the current one, as a callable."""
-    return cycle if callable(cycle) else (lambda: cycle)
-
-
 class _Hold:
     """Constant trajectory (the hold command): ``sample_path`` returns p and zero derivatives."""
 
@@ -311,7 +306,7 @@ class TrajectoryExecutor:
             with lock:
                 stream_now = self.clock.stream_now(now())
                 if goal.empty:
-                    return self._stop_for_empty_goal(stream_now + self.replacement_lead_cycles, now)
+                    return self._stop_for_empty_goal(stream_now + self.replacement_lead_cycles)
                 bridge = self._replacement_bridge(stream_now, extra)
                 revision = self._revision
             traj, final_position, t_goal = self._goal_trajectory(goal, bridge)
@@ -421,34 +416,31 @@ class TrajectoryExecutor:
                     acceleration[index] = goal.accelerations[i0]
         return velocity, acceleration
 
-    def _stop_for_empty_goal(self, cycle, now=None):
+    def _stop_for_empty_goal(self, cycle):
         """Preemption by an empty trajectory: stop the current motion along its path from ``cycle``."""
         gid = self._next_goal_id
         self._next_goal_id += 1
         self._preempt_active("preempted by an empty trajectory")
         self._start_stop(cycle, GoalOutcome(gid, GoalStatus.SUCCEEDED, Code.SUCCESSFUL,
-                                            "stopped along the path (empty trajectory)"), now)
+                                            "stopped along the path (empty trajectory)"))
         self._motion.goal_id = gid
         self._motion.active = True
         return gid
 
     def cancel(self, goal_id, cycle):
-        """Cancel ``goal_id``: report it preempted and stop along the path from bus ``cycle`` + lead
-        (``cycle`` may be a callable returning the current bus cycle: read again after the search)."""
+        """Cancel ``goal_id``: report it preempted and stop along the path from bus ``cycle`` + lead."""
         if not self._motion.active or self._motion.goal_id != goal_id:
             return
         self._motion.active = False
         self._outcomes.append(GoalOutcome(goal_id, GoalStatus.PREEMPTED, Code.SUCCESSFUL, "canceled"))
-        now = _as_clock(cycle)
-        self._start_stop(self.clock.stream_now(now()) + self.replacement_lead_cycles, None, now)
+        self._start_stop(self.clock.stream_now(cycle) + self.replacement_lead_cycles, None)
 
     def abort(self, cycle, error_code, message):
         """Abort the active goal with ``error_code`` and stop along the path (hardware fault, ...)."""
         if self._motion.active:
             self._motion.active = False
             self._outcomes.append(GoalOutcome(self._motion.goal_id, GoalStatus.ABORTED, error_code, message))
-        now = _as_clock(cycle)
-        self._start_stop(self.clock.stream_now(now()) + self.replacement_lead_cycles, None, now)
+        self._start_stop(self.clock.stream_now(cycle) + self.replacement_lead_cycles, None)
 
     def set_speed_scaling(self, value, cycle):
         """Change the speed-scaling target to ``value`` in [0, 1] from bus ``cycle`` + lead.
@@ -464,9 +456,8 @@ class TrajectoryExecutor:
         self._scale_target = value
         if self._motion.stopping:
             return
-        now = _as_clock(cycle)
-        self._start_scaling(self.clock.stream_now(now()) + self.replacement_lead_cycles, value,
-                            self.config.max_scaling_rate, self.config.max_scaling_acceleration, now)
+        self._start_scaling(self.clock.stream_now(cycle) + self.replacement_lead_cycles, value,
+                            self.config.max_scaling_rate, self.config.max_scaling_acceleration)
 
     # ------------------------------------------------------------------ streaming
     def setpoint_rows(self, cycle) -> Optional[SetpointRows]:
@@ -557,31 +548,22 @@ class TrajectoryExecutor:
             motion.active = False
             self._outcomes.append(GoalOutcome(motion.goal_id, GoalStatus.PREEMPTED, Code.SUCCESSFUL, reason))
 
-    def _start_stop(self, cycle, outcome, now=None):
+    def _start_stop(self, cycle, outcome):
         """Bring the scaling to 0 from stream ``cycle`` as fast as the limits allow (stop along the path)."""
         self._motion.stopping = True
         self._motion.stop_outcome = outcome
         self._extend(cycle)
         rate = max(float(self._hist.s[self._hist.index(cycle)]), SCALE_AT_REST) / STOP_MIN_DURATION
-        self._start_scaling(cycle, 0.0, rate, rate / STOP_MIN_DURATION, now)
+        self._start_scaling(cycle, 0.0, rate, rate / STOP_MIN_DURATION)
 
-    def _start_scaling(self, cycle, target, rate, accel, now=None):
-        """Move the scaling from its state at stream ``cycle`` to ``target`` (S-curve within the limits).
-
-        ``now`` (callable, bus cycle) is read after the profile search: a search that outlasted the
-        lead is redone from a later cycle, the rows before it following the previous profile.
-        """
+    def _start_scaling(self, cycle, target, rate, accel):
+        """Move the scaling from its state at stream ``cycle`` to ``target`` (S-curve within the limits)."""
+        self._extend(cycle)
+        h = self._hist
+        h.truncate_after(cycle)
         traj = self._motion.traj
-        for _ in range(MAX_BUILDS):
-            self._extend(cycle)
-            h = self._hist
-            h.truncate_after(cycle)
-            profile = feasible_profile(lambda tau: traj.sample_path(tau)[1:], h.tau[-1], h.s[-1], h.ds[-1], target,
-                                       rate, accel, self.period, self.limits.max_acceleration, self.limits.max_jerk)
-            late = -1 if now is None else self.clock.stream_now(now()) + REBUILD_MARGIN_CYCLES - cycle
-            if late <= 0:
-                break
-            cycle += late + self.replacement_lead_cycles
+        profile = feasible_profile(lambda tau: traj.sample_path(tau)[1:], h.tau[-1], h.s[-1], h.ds[-1], target,
+                                   rate, accel, self.period, self.limits.max_acceleration, self.limits.max_jerk)
         self._scaling = _Scaling(int(cycle), float(h.tau[-1]), profile)
         self._revision += 1
         self._dirty_from = cycle + 1 if self._dirty_from is None else min(self._dirty_from, cycle + 1)

@@ -179,7 +179,7 @@ class TrajectoryServer:
         with self._lock:
             for gid, h in list(self._handles.items()):
                 if h == handle:
-                    self.executor.cancel(gid, self.clock.now)
+                    self.executor.cancel(gid, self.clock.now())
                     self._send_rows()
             self._report_outcomes()
 
@@ -196,7 +196,7 @@ class TrajectoryServer:
     def _on_scaling(self, msg):
         with self._lock:
             try:
-                self.executor.set_speed_scaling(msg.data, self.clock.now)
+                self.executor.set_speed_scaling(msg.data, self.clock.now())
             except InvalidInput as exc:
                 rospy.logwarn("~speed_scaling ignored: %s", exc)
                 return
@@ -231,7 +231,7 @@ class TrajectoryServer:
                     why = status.fault_message if status.fault else "setpoint buffer underrun"
                     rospy.logwarn("trajectory_server: hardware stopped the motion (%s); restarting from the "
                                   "measured position once at rest", why)
-                    self.executor.abort(self.clock.now, HARDWARE_STOP_RESULT_CODE,
+                    self.executor.abort(self.clock.now(), HARDWARE_STOP_RESULT_CODE,
                                         f"hardware ({status.hardware}) stopped the motion: {why}")
                     self._recovering = True
                 if not status.moving:
