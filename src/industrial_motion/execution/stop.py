@@ -147,8 +147,8 @@ def feasible_profile(sample_path: Callable, tau0, s0, ds0, target, rate, accel, 
     best, best_excess = None, np.inf
     for _ in range(SEARCH_STEPS):
         profile = ScalingProfile.time_optimal(s0, ds0, target, rate, accel)
-        if best is not None and profile.duration > MAX_SEARCH_DURATION:
-            break
+        if profile.duration > MAX_SEARCH_DURATION:
+            return profile if best is None else best
         m = int(math.ceil(profile.duration / period)) + 2
         # Bus cycles, plus both sides of each switch of dds (the jerk steps there; the first cycle's
         # jerk is the mean over it, up to the value right after the start).
@@ -162,9 +162,11 @@ def feasible_profile(sample_path: Callable, tau0, s0, ds0, target, rate, accel, 
         acc_excess = np.max(np.abs(qdd) / np.maximum(amax, np.abs(path_acc)), axis=1)
         jerk_excess = np.max(np.abs(qddd) / np.maximum(jmax, np.abs(path_jerk)), axis=1)
         excess = max(float(acc_excess.max()), float(jerk_excess.max()))
+        if not math.isfinite(excess):
+            excess = math.inf
         if excess <= 1.0:
             return profile
-        if excess < best_excess:
+        if best is None or excess < best_excess:
             best, best_excess = profile, excess
         if acc_excess.max() > 1.0 or dds[int(np.argmax(jerk_excess))] == 0.0:
             rate *= SHRINK_RATIO
