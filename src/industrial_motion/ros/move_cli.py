@@ -13,14 +13,6 @@ import sys
 
 from industrial_motion.errors import MoveItErrorCode  # no imports of its own
 
-#: s, how long to wait for the planner service, the action server and joint_states.
-STACK_WAIT_TIMEOUT = 10.0
-#: s, joint_states still recorded after the result arrives (the last measured states of the motion).
-RECORD_TAIL = 0.05
-#: PlanMotion codes that mean the request itself is wrong (exit status 2): INVALID_GOAL_CONSTRAINTS,
-#: FRAME_TRANSFORM_FAILURE.
-USAGE_CODES = (MoveItErrorCode.INVALID_GOAL_CONSTRAINTS, MoveItErrorCode.FRAME_TRANSFORM_FAILURE)
-PLANNER_SERVICE = "motion_planner/plan_motion"
 
 EXAMPLES = {
     "lin": """examples:

@@ -13,9 +13,17 @@ import rospy
 from sensor_msgs.msg import JointState
 
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, MoveItErrorCode
-from industrial_motion.ros.move_cli import PLANNER_SERVICE, RECORD_TAIL, STACK_WAIT_TIMEOUT, USAGE_CODES
 from industrial_motion.ros.names import DEFAULT_ACTION_NS
 from industrial_motion.srv import PlanMotion, PlanMotionRequest
+
+#: s, how long to wait for the planner service, the action server and joint_states.
+STACK_WAIT_TIMEOUT = 10.0
+#: s, joint_states still recorded after the result arrives (the last measured states of the motion).
+RECORD_TAIL = 0.05
+#: PlanMotion codes that mean the request itself is wrong (exit status 2): INVALID_GOAL_CONSTRAINTS,
+#: FRAME_TRANSFORM_FAILURE.
+USAGE_CODES = (MoveItErrorCode.INVALID_GOAL_CONSTRAINTS, MoveItErrorCode.FRAME_TRANSFORM_FAILURE)
+PLANNER_SERVICE = "motion_planner/plan_motion"
 
 PLAN_NAMES = {v: k for k, v in vars(MoveItErrorCode).items() if isinstance(v, int)}
 RESULT_NAMES = {v: k for k, v in vars(FollowJointTrajectoryErrorCode).items() if isinstance(v, int)}
