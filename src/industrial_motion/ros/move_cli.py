@@ -11,7 +11,6 @@ import argparse
 import math
 import sys
 
-from industrial_motion.errors import MoveItErrorCode  # no imports of its own
 
 
 EXAMPLES = {
