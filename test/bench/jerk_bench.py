@@ -13,7 +13,7 @@ Paths (IRB 120 limits of config/robot.yaml, jerk limits ``max_jerk``): the timin
   i to the state at waypoint i + 1 (positions, velocities, accelerations of the timed waypoints,
   target accelerations clipped to the limit), within v / a / j, concatenated.
 
-Each result is sampled at 1 kHz: duration ÷ acc-only (median, worst), CPU time per path (median),
+Each result is sampled at 1 kHz: failures (Ruckig: a segment target it cannot reach), duration ÷ acc-only (median, worst), CPU time per path (median),
 paths with a v / a violation beyond 1e-6 relative, and the worst ``max |Δq''| / (j · 1 ms)`` (the
 jerk the drives see at 1 kHz and the acceleration continuity at once; ≤ 1 is within the jerk limit).
 Then LIN / CIRC at 0.1 / 0.25 / 0.5 / 1.0 m/s (jerk-limited, true-TCP-speed Cartesian constraint):
@@ -106,7 +106,10 @@ def run_ruckig(timed, model):
                 np.array(x) for x in traj.at_time(traj.duration)[:3])
         return pieces
 
-    elapsed, pieces = cpu(solve)
+    try:
+        elapsed, pieces = cpu(solve)
+    except ruckig.RuckigError:  # a target state it cannot reach within the limits: MoveIt fails then
+        return dict(duration=np.nan, time=np.nan, over=False, dacc=np.nan, failed=True)
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
     t = np.append(np.arange(0.0, starts[-1], PERIOD), starts[-1])
     idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
@@ -151,14 +154,15 @@ def main():
         results["Ruckig smoothing"].append(run_ruckig(fast, model))
     reference = np.array([r["duration"] for r in results["acc-only"]])
     print(f"{len(cases)} paths (LIN, CIRC, OMPL PTP, {len(cases) - 3} random), IRB 120 limits, sampled at 1 kHz")
-    print(f"| {'method':<16} | {'duration ÷ acc-only median':>26} | {'worst':>6} | {'CPU ms median':>13} | "
+    print(f"| {'method':<16} | {'failures':>8} | {'duration ÷ acc-only median':>26} | {'worst':>6} | {'CPU ms median':>13} | "
           f"{'v/a violating paths':>19} | {'worst max|Δq′′|/(j·1ms)':>23} |")
-    print(f"|{'-' * 18}|{'-' * 28}|{'-' * 8}|{'-' * 15}|{'-' * 21}|{'-' * 25}|")
+    print(f"|{'-' * 18}|{'-' * 10}|{'-' * 28}|{'-' * 8}|{'-' * 15}|{'-' * 21}|{'-' * 25}|")
     for name, rows in results.items():
-        ratio = np.array([r["duration"] for r in rows]) / reference
-        print(f"| {name:<16} | {np.median(ratio):>26.4f} | {ratio.max():>6.3f} | "
-              f"{1e3 * np.median([r['time'] for r in rows]):>13.1f} | {sum(r['over'] for r in rows):>19d} | "
-              f"{max(r['dacc'] for r in rows):>23.3f} |")
+        ok = [k for k, r in enumerate(rows) if not r.get("failed")]
+        ratio = np.array([rows[k]["duration"] for k in ok]) / reference[ok]
+        print(f"| {name:<16} | {len(rows) - len(ok):>8d} | {np.median(ratio):>26.4f} | {ratio.max():>6.3f} | "
+              f"{1e3 * np.median([rows[k]['time'] for k in ok]):>13.1f} | "
+              f"{sum(rows[k]['over'] for k in ok):>19d} | {max(rows[k]['dacc'] for k in ok):>23.3f} |")
     cartesian_rows(model)
 
 
