@@ -143,7 +143,7 @@ def cartesian_rows(model):
 def main():
     model = load_robot(*robot_paths())
     cases = [("LIN", lin_case(model).positions), ("CIRC", circ_case(model).positions),
-             ("OMPL PTP", ompl_case(model))]
+             ("OMPL PTP", ompl_case(model)[0])]
     cases += [(f"random {i}", q) for i, q in enumerate(random_paths(model))]
     results = {"acc-only": [], "jerk-limited": [], "TOPP-RA": [], "Ruckig smoothing": []}
     for _, q in cases:
