@@ -4,7 +4,8 @@ import dataclasses
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from industrial_motion.hardware.sim import ServoModel, SimulatedHardware
+from industrial_motion.hardware.servo_model import ServoModel
+from industrial_motion.hardware.sim import SimulatedHardware
 from industrial_motion.ros.hardware_diagnostics import diagnostics_from_status
 
 NAMES = ("a", "b", "c")
