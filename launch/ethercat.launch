@@ -17,7 +17,7 @@
        master's cycle thread (80), which busy-polls for the reply (poll_receive) and would keep a
        lower-priority emulator on the same core from answering; real drives need no CPU. -->
   <arg name="drives_rt_priority" default="90"/>
-  <arg name="drives_process_priority" default="85"/>
+  <arg name="drives_process_priority" default="70"/>
   <arg name="bringup_timeout" default="20.0"/>
 
   <!-- The virtual drives (scripts/virtual_drives, as launch/virtual_drives.launch starts it) with

@@ -241,6 +241,10 @@ class TrajectoryServer:
                     self._handled_underruns = status.underrun_count
                     self._fault_handled = status.fault
             if not status.fault:
+                if self._fault_handled and not status.moving:
+                    # the hardware was reset (its drives re-enabled holding where they are): hold the
+                    # measured position from now on, not the one read while the drives still stopped
+                    self.executor.reset(self.clock.now(), q)
                 self._fault_handled = False
             js_cycle = self.clock.cycle_at(js.header.stamp.to_sec())
             state = self.executor.update(js_cycle, q, qd)
