@@ -8,8 +8,9 @@ uint8 motion_type
 string[] goal_joint_names
 float64[] goal_joint_positions
 geometry_msgs/PoseStamped goal_pose
-uint8 AUX_INTERIM = 0
-uint8 AUX_CENTER = 1
+uint8 AUX_NONE = 0
+uint8 AUX_INTERIM = 1
+uint8 AUX_CENTER = 2
 uint8 circ_aux_mode
 geometry_msgs/Point circ_aux_point
 float64 tcp_speed             # m/s for LIN/CIRC; 0 = config default

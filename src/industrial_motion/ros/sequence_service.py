@@ -27,7 +27,8 @@ def sequence_request(items, joint_names, base_link, execute=False):
         req.start_state = JointState(name=list(joint_names), position=[float(v) for v in first])
     for item in items:
         r = item.request
-        msg = MotionSequenceItem(motion_type=int(r.motion_type), circ_aux_mode=int(r.aux_mode), tcp_speed=r.tcp_speed,
+        aux_mode = int(r.aux_mode) if r.aux_point is not None else MotionSequenceItem.AUX_NONE
+        msg = MotionSequenceItem(motion_type=int(r.motion_type), circ_aux_mode=aux_mode, tcp_speed=r.tcp_speed,
                                  velocity_scaling=r.velocity_scaling, acceleration_scaling=r.acceleration_scaling,
                                  planner_id=r.planner_id, planning_time=r.planning_time,
                                  blend_radius=float(item.blend_radius))
