@@ -45,7 +45,13 @@ def sequence_request(items, joint_names, base_link, execute=False):
 
 
 class _ItemRequest:
-    """A MotionSequenceItem read as a PlanMotion request: its fields plus the sequence's start state."""
+    """A MotionSequenceItem read as a PlanMotion request: its fields plus the sequence's start state.
+
+    Sequence items are absolute goals: PlanMotion's relative_position / keep_orientation are False.
+    """
+
+    relative_position = False
+    keep_orientation = False
 
     def __init__(self, item, start_state):
         self._item = item
