@@ -50,6 +50,7 @@ class SimulatedHardware(HardwareInterface):
         The loop waking up later than this after its previous wake-up is a fault: the buffer
         halts (synchronized stop, then hold) and chunks are refused until :meth:`reset`. Shorter
         stalls are caught up cycle by cycle (no row skipped) and counted in the status gaps.
+        0 = off: every stall only pauses the simulated world (the sim_hardware node's default).
     """
 
     def __init__(self, joint_names, period, max_acceleration, servo, initial_position, clock=time.time,
@@ -193,7 +194,7 @@ class SimulatedHardware(HardwareInterface):
             if stall:
                 time.sleep(stall)  # injected host stall (inject_stall)
             now = time.monotonic()
-            if now - last_wake > self._stall_timeout and not self._fault:
+            if 0.0 < self._stall_timeout < now - last_wake and not self._fault:
                 self._fault = (f"sim: no cycle for {(now - last_wake) * 1e3:.1f} ms > stall_timeout "
                                f"{self._stall_timeout * 1e3:.1f} ms; stopped, holding until reset [cycle {self._cycle}]")
                 self._buffer.halt()
