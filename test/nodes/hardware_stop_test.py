@@ -15,7 +15,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from industrial_motion.msg import FollowJointTrajectoryGoal
 
-from stack_fixture import StackFixture
+from stack_fixture import StackFixture, wait_for as _wait_for
 
 #: Relative tolerance on the joint acceleration limits for the *measured* stop: the buffer commands
 #: exactly the limit; the 40 Hz drive loop adds its transient on top of the commanded ramp.
@@ -30,13 +30,8 @@ fixture = None
 
 
 def wait_for(predicate, timeout=EVENT_TIMEOUT):
-    """Poll ``predicate`` every 5 ms until it holds; False after ``timeout`` s."""
-    deadline = rospy.get_time() + timeout
-    while not predicate():
-        if rospy.is_shutdown() or rospy.get_time() > deadline:
-            return False
-        rospy.sleep(0.005)
-    return True
+    """:func:`stack_fixture.wait_for` with this test's event timeout."""
+    return _wait_for(predicate, timeout)
 
 
 class HardwareStop(unittest.TestCase):

@@ -164,3 +164,13 @@ class StackFixture:
         req.tcp_speed = speed
         req.execute = execute
         return req
+
+
+def wait_for(predicate, timeout):
+    """Poll ``predicate`` every 5 ms until it holds; False after ``timeout`` s (or at shutdown)."""
+    deadline = rospy.get_time() + timeout
+    while not predicate():
+        if rospy.is_shutdown() or rospy.get_time() > deadline:
+            return False
+        rospy.sleep(0.005)
+    return True

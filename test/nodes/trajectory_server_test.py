@@ -21,7 +21,7 @@ from industrial_motion.model.kinematics import fk
 from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
 from industrial_motion.planning.tcp_deviation import tcp_deviation
 
-from stack_fixture import ACTION, StackFixture
+from stack_fixture import ACTION, StackFixture, wait_for as _wait_for
 
 #: Relative tolerance on the joint acceleration limits for the streamed setpoints (controller.yaml
 #: acceleration_limit_tolerance, the limit check's tolerance on accepted goals).
@@ -52,13 +52,8 @@ EVENT_TIMEOUT = 20.0
 
 
 def wait_for(predicate, timeout=EVENT_TIMEOUT):
-    """Poll ``predicate`` every 5 ms until it holds; False after ``timeout`` s."""
-    deadline = rospy.get_time() + timeout
-    while not predicate():
-        if rospy.is_shutdown() or rospy.get_time() > deadline:
-            return False
-        rospy.sleep(0.005)
-    return True
+    """:func:`stack_fixture.wait_for` with this test's event timeout."""
+    return _wait_for(predicate, timeout)
 
 
 def stream_now():
