@@ -8,9 +8,12 @@ cycle_period: 0.001         # s, bus cycle = SYNC0 period = 0x60C2
 distributed_clocks:
   enabled: true
   sync0_shift: 0.0005       # s, SYNC0 fires this long after the frame passes (half a cycle)
-bus_timeout: 0.05           # s without valid process data -> fault; shorter gaps (host stalls, late or lost
-                            # frames) are counted in hardware/status, never a fault. Below the SM watchdog
-                            # (100 ms), above the 10-27 ms stalls of a non-RT VM; 5-10 ms on a PREEMPT_RT host.
+bus_timeout: 0.2            # s without valid process data -> fault; shorter gaps (host stalls, late or lost
+                            # frames) are counted in hardware/status, never a fault. Above the longest silence
+                            # of the host (virtual drives on a shared 2-core VM: 55 ms under stress-ng, 69 ms
+                            # seen in CI); 10-50 ms on a PREEMPT_RT host with an isolated CPU and real drives.
+sm_watchdog: 0.5            # s, process-data watchdog written to every slave (ESC 0x0420): a drive without
+                            # outputs this long leaves OP on its own; always > bus_timeout
 receive_timeout: 0.0007     # s, wait for the process-data frame
 poll_receive: true          # non-blocking socket: a lost frame costs receive_timeout, not a 4 ms jiffy
 state_timeout: 5.0          # s, INIT -> PRE-OP -> SAFE-OP -> OP

@@ -196,6 +196,8 @@ def test_padding_entries_take_space_but_no_field():
     ({"distributed_clocks": {"enabled": True, "sync0_shift": 0.002}}, r"sync0_shift = 0.002 s must be < cycle_period"),
     ({"receive_timeout": 0.0015}, r"receive_timeout = 0.0015 s must be < cycle_period"),
     ({"bus_timeout": 0.0015}, r"bus_timeout = 0.0015 s must be > 2 cycle_period"),
+    ({"bus_timeout": 0.3, "sm_watchdog": 0.25}, r"sm_watchdog = 0.25 s must be > bus_timeout = 0.3 s"),
+    ({"sm_watchdog": 7.0}, r"sm_watchdog = 7.0 must be <= 6.5535"),
     ({"interface": ""}, r"interface = '' must be a network interface name"),
     ({"slaves": []}, r"slaves = \[\] must be a non-empty list"),
     ({"bogus": 1}, r"unknown keys \['bogus'\]"),

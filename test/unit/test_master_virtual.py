@@ -125,7 +125,7 @@ def wait_at_rest(rig, joints, timeout=3.0, hold_cycles=200):
     return before, after
 
 
-def wait_for(predicate, timeout, step=0.002):
+def wait_for(predicate, timeout, step=0.01):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = predicate()
@@ -149,6 +149,17 @@ def test_bring_up_reaches_op_and_operation_enabled_without_moving_any_drive(rig)
     np.testing.assert_allclose(target, actual, atol=2 * math.pi / rig.scaling.counts_per_joint_rev.min() * 2)
     np.testing.assert_allclose(actual, before, atol=1e-6)
     np.testing.assert_allclose(master.read().position, actual, atol=1e-6)
+
+
+def test_bring_up_writes_the_process_data_watchdog_above_the_bus_timeout(rig):
+    import struct
+    rig.start()
+    cfg = rig.config
+    assert cfg.sm_watchdog > cfg.bus_timeout
+    for k in range(1, N + 1):  # ESC 0x0400 divider (40 ns ticks, +2), 0x0420 time: read in the emulator
+        divider = struct.unpack("<H", rig.bus.register(k, 0x0400, 2))[0]
+        time_counts = struct.unpack("<H", rig.bus.register(k, 0x0420, 2))[0]
+        assert abs((divider + 2) * 40e-9 * time_counts - cfg.sm_watchdog) < 1e-4, (k, divider, time_counts)
 
 
 def test_bring_up_resets_a_drive_that_starts_in_fault(rig):
@@ -260,7 +271,7 @@ def _move_through_a_stall(rig, stall):
     return master, first, positions, gaps_before
 
 
-@pytest.mark.parametrize("stall", [0.005, 0.020])
+@pytest.mark.parametrize("stall", [0.005, 0.020, 0.060])
 def test_a_stall_shorter_than_the_bus_timeout_is_counted_and_the_motion_continues_without_a_step(rig, stall):
     master, first, positions, gaps_before = _move_through_a_stall(rig, stall)
     assert wait_for(lambda: master.status().gaps_over_2ms > gaps_before, 2.0)
@@ -278,12 +289,14 @@ def test_a_stall_shorter_than_the_bus_timeout_is_counted_and_the_motion_continue
 
 
 def test_a_stall_longer_than_the_bus_timeout_is_a_fault_and_a_clean_stop(rig):
-    assert rig.config.bus_timeout < 0.060
-    master, first, positions, _ = _move_through_a_stall(rig, 0.060)
+    cfg = rig.config
+    stall = cfg.bus_timeout + 0.1
+    assert stall < cfg.sm_watchdog  # the master's stop, not the drives' watchdog
+    master, first, positions, _ = _move_through_a_stall(rig, stall)
     fault = wait_for(lambda: master.fault, 2.0)
     # judged by time: the stall itself, or the first frame after it not answered in time
     assert fault is not None and fault.cause in (FaultCause.PROCESS_DATA_TIMEOUT, FaultCause.NO_FRAME), fault
-    assert "> bus_timeout 50.0 ms" in fault.message(), fault.message()
+    assert f"> bus_timeout {cfg.bus_timeout * 1e3:.1f} ms" in fault.message(), fault.message()
     # a clean stop: the drives ramp to rest (no drive fault) short of the end, and hold
     held_a, held_b = wait_at_rest(rig, range(N))
     np.testing.assert_allclose(held_b, held_a, atol=1e-6)
@@ -326,7 +339,8 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
         f"{name}: detected at cycle {fault.cycle}, injected during cycles {before}..{after}, budget {allowed}")
     assert fault.cause in causes, fault.message()
     # the supervisor's diagnosis names the slave (AL status / 0x603F) within a few ms
-    assert wait_for(lambda: f"slave {named} '" in master.status().fault_message, 5.0)
+    assert wait_for(lambda: f"slave {named} '" in master.status().fault_message, 5.0), (
+        f"{name}: {master.status().fault_message!r}; faults {[f.message() for f in master.faults]}")
     message = master.status().fault_message
     assert f"slave {named} '{cfg.slaves[named - 1].name}'" in message, message
     assert master.faults and master.faults[0].cause is fault.cause  # every fault kept, the latched one first

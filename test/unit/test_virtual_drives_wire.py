@@ -107,3 +107,44 @@ def test_sii_eeprom_read_through_the_eeprom_interface(wire):
     st = struct.unpack("<H", status[3])[0]
     assert not st & 0x8000 and st & 0x0040  # not busy, 8-byte reads
     assert struct.unpack("<II", data[3]) == (desc.vendor_id, desc.product_code)
+
+
+def test_a_frame_that_waited_in_the_socket_past_the_stale_age_is_dropped_unanswered():
+    """A frame that waits behind a host stall is lost, never answered late (STALE_FRAME_AGE): a late
+    reply could carry a reused SOEM frame index and hand a master inputs from the past."""
+    import threading
+    from industrial_motion.ethercat.virtual.bus import STALE_FRAME_AGE, VirtualBus
+    with veth_pair("vdrvs") as pair:
+        bus = VirtualBus(load_drive_descriptions(CONFIG), pair.slave_if).start()
+        sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ECAT))
+        try:
+            sock.bind((pair.master_if, ETH_P_ECAT))
+            sock.settimeout(0.2)
+            brd = frame(datagram(BRD, 0, 0x0000, b"\x00\x00", more=False))
+
+            def replies():
+                got = []
+                try:
+                    while True:
+                        raw, addr = sock.recvfrom(2048)
+                        if raw[6] & 0x02:  # processed by a slave (source MAC bit 1 set)
+                            got.append(raw)
+                except socket.timeout:
+                    return got
+
+            sock.send(brd)
+            assert len(replies()) == 1 and bus.stats().frames_stale == 0
+            # hold the bus thread (a host stall) for 4x the stale age; the frame sent meanwhile waits
+            holding = threading.Event()
+            stall = threading.Thread(target=bus.call,
+                                     args=(lambda: (holding.set(), time.sleep(4 * STALE_FRAME_AGE)),))
+            stall.start()
+            assert holding.wait(2.0)
+            sock.send(brd)
+            stall.join()
+            assert replies() == [] and bus.stats().frames_stale == 1
+            sock.send(brd)  # the link works again at once
+            assert len(replies()) == 1 and bus.stats().frames_stale == 1
+        finally:
+            sock.close()
+            bus.stop()

@@ -8,7 +8,8 @@ Layout of the yaml file (every key of ``drive_defaults`` may be overridden per s
     interface: eth1             # NIC the master opens (raw socket, EtherType 0x88A4)
     cycle_period: 0.001         # s
     distributed_clocks: {enabled: true, sync0_shift: 0.0}   # s
-    bus_timeout: 0.05           # s without valid process data (WKC / no frame / stall) -> fault
+    bus_timeout: 0.2            # s without valid process data (WKC / no frame / stall) -> fault
+    sm_watchdog: 0.5            # s, process-data watchdog written to every slave (ESC 0x0420)
     drive_defaults:
       encoder_counts_per_rev: 1048576
       gear_ratio: 100           # motor revolutions per joint revolution; "121/3" allowed
@@ -47,9 +48,19 @@ from industrial_motion.ethercat import cia402
 DEFAULT_CYCLE_PERIOD = 0.001
 #: s. Time without valid process data (wrong working counter, no frame, or no cycle run at all
 #: because the host stalled) after which the master faults. Shorter gaps are counted and reported,
-#: never a fault. Well below the drives' SM watchdog (ESC 0x0420 reset value: 100 ms), above the
-#: 10-27 ms scheduling stalls of an ordinary (non-PREEMPT_RT) virtual machine.
-DEFAULT_BUS_TIMEOUT = 0.05
+#: never a fault. The value must lie above the longest silence the host itself produces, or the
+#: fault stops meaning "the bus is down": on the shared 2-core VMs this project is tested on, the
+#: virtual drives went silent for up to 55 ms under ``stress-ng --cpu 2`` and 69 ms in CI (the
+#: hypervisor takes a vCPU away; no priority helps). On a PREEMPT_RT host with an isolated CPU and
+#: real drives, 10-50 ms is usual. Always below :data:`DEFAULT_SM_WATCHDOG`.
+DEFAULT_BUS_TIMEOUT = 0.2
+#: s. Process-data (SyncManager) watchdog the master writes to every slave in PRE-OP (ESC registers
+#: 0x0400 divider / 0x0420 time, ETG.1000.4; 100 us per count at the reset divider). A drive that
+#: receives no outputs for this long leaves OP by itself (AL status 0x001B) and stops; the master's
+#: own ``bus_timeout`` must fire first, so that the stop is the master's controlled one.
+DEFAULT_SM_WATCHDOG = 0.5
+#: s. Largest SM watchdog the 16-bit register 0x0420 holds at the reset divider (65535 * 100 us).
+MAX_SM_WATCHDOG = 6.5535
 #: Fraction of the cycle period the master waits for the process-data frame to return.
 DEFAULT_RECEIVE_TIMEOUT_FRACTION = 0.7
 #: s. Time allowed for all slaves to reach a requested AL state.
@@ -239,6 +250,7 @@ class EthercatConfig:
     step_limit_margin: float
     slaves: Tuple[SlaveConfig, ...]
     poll_receive: bool = True
+    sm_watchdog: float = DEFAULT_SM_WATCHDOG
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -405,7 +417,7 @@ DEFAULT_TX_PDO = {"index": 0x1A00, "entries": [[cia402.STATUSWORD, 0, 16], [cia4
 
 _SLAVE_KEYS = {"name", "joint", "vendor_id", "product_code", "encoder_counts_per_rev", "gear_ratio", "direction",
                "home_offset_counts", "following_error_window_counts", "rx_pdo", "tx_pdo", "startup_sdos"}
-_TOP_KEYS = {"interface", "cycle_period", "distributed_clocks", "bus_timeout", "receive_timeout", "state_timeout",
+_TOP_KEYS = {"interface", "cycle_period", "distributed_clocks", "bus_timeout", "sm_watchdog", "receive_timeout", "state_timeout",
              "enable_timeout", "encoder_frozen_cycles", "encoder_frozen_min_counts", "spin_margin",
              "realtime_priority", "step_limit_margin", "poll_receive", "drive_defaults", "slaves"}
 
@@ -542,6 +554,11 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
     bus_timeout = _float("bus_timeout", raw.get("bus_timeout", DEFAULT_BUS_TIMEOUT), 0.0, high=1.0)
     if bus_timeout <= 2.0 * period:
         raise EthercatConfigError(f"bus_timeout = {bus_timeout} s must be > 2 cycle_period = {2.0 * period} s")
+    sm_watchdog = _float("sm_watchdog", raw.get("sm_watchdog", DEFAULT_SM_WATCHDOG), 0.0, low_open=True,
+                         high=MAX_SM_WATCHDOG)
+    if sm_watchdog <= bus_timeout:
+        raise EthercatConfigError(f"sm_watchdog = {sm_watchdog} s must be > bus_timeout = {bus_timeout} s: the "
+                                  f"master's controlled stop must come before the drives' own watchdog stop")
     defaults = raw.get("drive_defaults", {}) or {}
     if not isinstance(defaults, dict) or set(defaults) - _SLAVE_KEYS:
         raise EthercatConfigError(f"drive_defaults keys {sorted(defaults) if isinstance(defaults, dict) else defaults!r}"
@@ -565,6 +582,7 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
         poll_receive=poll_receive,
         interface=interface, cycle_period=period, dc_enabled=dc_enabled, sync0_shift=shift,
         bus_timeout=bus_timeout,
+        sm_watchdog=sm_watchdog,
         receive_timeout=receive_timeout,
         state_timeout=_float("state_timeout", raw.get("state_timeout", DEFAULT_STATE_TIMEOUT), 0.0, low_open=True),
         enable_timeout=_float("enable_timeout", raw.get("enable_timeout", DEFAULT_ENABLE_TIMEOUT), 0.0, low_open=True),

@@ -313,6 +313,24 @@ class _DriveIo:
             self.outputs[self.mode] = cia402.MODE_CYCLIC_SYNC_POSITION
 
 
+def _set_process_data_watchdog(slave, slave_cfg, seconds):
+    """Write the SyncManager (process-data) watchdog of one slave: ESC 0x0420 in units of the
+    0x0400 divider (100 us at its reset value), ETG.1000.4 section 6.3; read back to check.
+
+    Raises BringUpError naming the slave when the slave does not take the value.
+    """
+    wanted_ms = seconds * 1e3
+    try:
+        slave.set_watchdog("processdata", wanted_ms)
+        got_ms = slave.get_watchdog("processdata")
+    except Exception as exc:  # pysoem raises its own WkcError / PacketError for a lost datagram
+        raise BringUpError(f"{slave_cfg.describe()}: writing the process-data watchdog (0x0420) "
+                           f"sm_watchdog = {seconds} s failed: {exc}") from None
+    if abs(got_ms - wanted_ms) > 0.2:
+        raise BringUpError(f"{slave_cfg.describe()}: process-data watchdog (0x0420) reads {got_ms:.1f} ms after "
+                           f"writing sm_watchdog = {wanted_ms:.1f} ms")
+
+
 class EthercatMaster(HardwareInterface):
     """CiA 402 CSP master over pysoem implementing the bridge's :class:`HardwareInterface`.
 
@@ -635,6 +653,7 @@ class EthercatMaster(HardwareInterface):
                     except (pysoem.SdoError, pysoem.MailboxError, pysoem.PacketError) as exc:
                         raise BringUpError(f"{slave_cfg.describe()}: start-up SDO {item} failed: "
                                            f"{_describe_soem_error(exc, cfg)}") from None
+            _set_process_data_watchdog(slave, slave_cfg, cfg.sm_watchdog)
             if cfg.dc_enabled:
                 slave.dc_sync(True, cfg.cycle_period_ns, int(round(cfg.sync0_shift * 1e9)))
 

@@ -47,6 +47,17 @@ PACKET_QDISC_BYPASS = 20  # linux/if_packet.h socket option: send straight to th
 PACKET_IGNORE_OUTGOING = 23  # linux/if_packet.h (Linux 4.20): our own replies are not looped back
 MCL_CURRENT, MCL_FUTURE = 1, 2  # sys/mman.h
 RECV_TIMEOUT = 0.002  # s, idle wake-up of the bus loop without frames (watchdogs, free-run cycles)
+SO_TIMESTAMPNS = 35  # asm-generic/socket.h: kernel receive time of each frame (struct timespec, CLOCK_REALTIME)
+#: s. A frame that waited longer than this between reaching the slave end of the link and its reply
+#: leaving is dropped unanswered. On a wire a frame passes the slaves in microseconds; here it can
+#: wait in the socket while the host has the emulator off the CPU, and a late answer can be worse
+#: than none: SOEM hands out 16 frame indices in turn, so at a 1 kHz cycle a reply about 16 ms late
+#: carries the index of a newer request and gives the master inputs from the past (seen: inputs 16
+#: cycles old after a 50 ms host stall, read as a frozen encoder and a drive fault found 17 cycles
+#: late). Below that, a late reply is still useful: SOEM resends a datagram every 2 ms under the same
+#: index until its timeout (up to 20 ms), and takes the first answer. Dropped frames are lost
+#: frames to the master: counted, and a fault only past its bus_timeout.
+STALE_FRAME_AGE = 0.010
 LATENCY_RING = 1 << 16  # receive->send times kept (frames)
 
 RX_ERROR_INVALID_FRAME_PORT0 = 0x0300  # ESC RX error counter: invalid frame (CRC) on port 0
@@ -80,6 +91,7 @@ class BusStats:
     processing_time_mean: float  # s
     cpu_time: float  # s of CPU used by the bus loop thread
     wall_time: float  # s since start
+    frames_stale: int = 0  # dropped unanswered: older than STALE_FRAME_AGE (host stall)
 
 
 @dataclass(frozen=True)
@@ -141,7 +153,7 @@ class VirtualBus:
         self._thread = None
         self._stop = threading.Event()
         self._sock = None
-        self._frames = self._answered = self._dropped = self._corrupted = 0
+        self._frames = self._answered = self._dropped = self._corrupted = self._stale = 0
         self._proc_max = 0
         self._proc_sum = 0
         self._latency = array.array("q", bytes(8 * LATENCY_RING))  # receive->send, ns, ring
@@ -207,6 +219,7 @@ class VirtualBus:
         sec = int(RECV_TIMEOUT)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
                         struct.pack("ll", sec, int((RECV_TIMEOUT - sec) * 1e6)))
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
         return sock
 
     def stop(self):
@@ -330,7 +343,7 @@ class VirtualBus:
         n = max(self._answered, 1)
         return BusStats(self._frames, self._answered, self._dropped, self._corrupted,
                         self._proc_max * 1e-9, self._proc_sum * 1e-9 / n,
-                        time.thread_time() - self._cpu0, time.monotonic() - self._t0)
+                        time.thread_time() - self._cpu0, time.monotonic() - self._t0, self._stale)
 
     # ------------------------------------------------------------------ bus loop
     def _update_topology(self):
@@ -350,10 +363,14 @@ class VirtualBus:
         frames = FrameProcessor()
         process = frames.process
         filtered = self._outgoing_filtered
-        recv = sock.recv_into
-        recvfrom = sock.recvfrom_into
+        recvmsg = sock.recvmsg_into
+        buffers = [buf]
+        anc_size = socket.CMSG_SPACE(16)
+        timespec = struct.Struct("<qq")
         send = sock.send
         monotonic_ns = time.monotonic_ns
+        realtime_ns = time.time_ns
+        stale_ns = int(STALE_FRAME_AGE * 1e9)
         latency = self._latency
         ring_mask = LATENCY_RING - 1
         min_frame = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
@@ -361,13 +378,14 @@ class VirtualBus:
         self._t0 = time.monotonic()
         self._cpu0 = time.thread_time()
         while not self._stop.is_set():
+            arrived = 0
             try:
-                if filtered:
-                    n = recv(buf)
-                else:
-                    n, addr = recvfrom(buf)
-                    if addr[2] == PACKET_OUTGOING:
-                        continue
+                n, ancdata, _, addr = recvmsg(buffers, anc_size)
+                if not filtered and addr[2] == PACKET_OUTGOING:
+                    continue
+                if ancdata:
+                    sec, nsec = timespec.unpack_from(ancdata[0][2])
+                    arrived = sec * 1_000_000_000 + nsec  # CLOCK_REALTIME, kernel receive time
             except BlockingIOError:
                 n = 0  # receive timeout: no frame for RECV_TIMEOUT
             except OSError as exc:
@@ -381,7 +399,9 @@ class VirtualBus:
             now = monotonic_ns()
             if n >= min_frame:
                 self._frames += 1
-                if self.drop_fraction and self.rng.random() < self.drop_fraction:
+                if arrived and realtime_ns() - arrived > stale_ns:
+                    self._stale += 1  # waited in the socket while the host had us off the CPU
+                elif self.drop_fraction and self.rng.random() < self.drop_fraction:
                     self._dropped += 1
                     if self.rng.random() < 0.5:  # lost on the way back: the slaves did process it
                         process(self.chain, buf, view, n, now)
@@ -390,13 +410,16 @@ class VirtualBus:
                 elif process(self.chain, buf, view, n, now):
                     if self.delay:
                         time.sleep(self.delay)
-                    send(view[:n])
-                    dt = monotonic_ns() - now
-                    latency[self._answered & ring_mask] = dt
-                    self._answered += 1
-                    self._proc_sum += dt
-                    if dt > self._proc_max:
-                        self._proc_max = dt
+                    if arrived and not self.delay and realtime_ns() - arrived > stale_ns:
+                        self._stale += 1  # preempted while processing: lost on the way back
+                    else:
+                        send(view[:n])
+                        dt = monotonic_ns() - now
+                        latency[self._answered & ring_mask] = dt
+                        self._answered += 1
+                        self._proc_sum += dt
+                        if dt > self._proc_max:
+                            self._proc_max = dt
             # firmware work after the reply went out
             self._service(monotonic_ns())
             while not commands.empty():
