@@ -860,6 +860,10 @@ class EthercatMaster(HardwareInterface):
                 self._faulted_step(self._states)
                 self._stage_outputs()
                 return True
+            # The unchanged target resent tells the drives to stand still (CSP): a stop ramp that
+            # starts after this silence starts from rest at that target, not from the velocity of a
+            # row the drives never got (else they would move on by v^2 / 2a after stopping).
+            self._command_velocity = np.zeros(n)
             return False
         if not self._measured:
             return True
