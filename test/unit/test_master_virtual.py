@@ -359,7 +359,9 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     # recovery
     rig.bus.inject(FaultKind.CLEAR)
     result = master.reset()
-    assert result.success, result.message
+    assert result.success, (f"{result.message}; emulator {rig.bus.stats()}; late replies {master.late_replies}; "
+                            f"drives {[(s.cia402_state, s.position_actual, s.target_position) for s in rig.bus.snapshot()]}; "
+                            f"faults {[f.message() for f in master.faults]}")
     st = master.status()
     assert not st.fault and st.drive_states == ("OPERATION_ENABLED",) * N and st.slave_al_states == (8,) * N
     actual, target, _ = rig.drives()

@@ -47,6 +47,7 @@ from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
+from industrial_motion.ethercat.reply_age import ReplyAgeFilter
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
                                                   JointStateData, ResetResult, Setpoint, GapCounter,
@@ -420,6 +421,7 @@ class EthercatMaster(HardwareInterface):
         self._dc_integral = 0
         self._dc_offset_ns = 0
         self._dc_last = 0
+        self._reply_age = ReplyAgeFilter()     # late (index-aliased) replies are lost frames
         # published (under _lock)
         self._fault: Optional[BusFault] = None
         self._al_states = [0] * n
@@ -499,6 +501,12 @@ class EthercatMaster(HardwareInterface):
         """Every fault the cycle raised since start (the last :data:`FAULT_HISTORY`), oldest first;
         :attr:`fault` is the latched one that stopped the motion."""
         return tuple(self._faults)
+
+    @property
+    def late_replies(self) -> int:
+        """Process-data replies with the right working counter that were not used because their DC
+        time showed them late (a reused frame index; :mod:`.reply_age`); counted in lost_frames too."""
+        return self._reply_age.late
 
     @property
     def operational(self) -> bool:
@@ -835,6 +843,8 @@ class EthercatMaster(HardwareInterface):
             valid = wkc >= self._expected_wkc - 2 * n
         else:
             valid = wkc == self._expected_wkc
+        if valid and self.config.dc_enabled and not self._reply_age.fresh(self._bus.dc_time, now_ns):
+            valid = False  # a late reply under a reused frame index: inputs from the past
         watched = mode in (_Mode.RUNNING, _Mode.ENABLING) and self.fault is None
         if watched and not self._watched:
             self._last_valid = now  # the timeout runs from the start of the watch (enable, reset)
@@ -1077,6 +1087,10 @@ class EthercatMaster(HardwareInterface):
                   f"({self._bad_streak} consecutive cycles)")
         if wkc == EC_NOFRAME:
             return BusFault(self._cycle, FaultCause.NO_FRAME, detail=f"no process-data frame came back {window}")
+        if wkc == self._expected_wkc:  # right working counter, but the reply was a late one
+            return BusFault(self._cycle, FaultCause.NO_FRAME,
+                            detail=f"only late process-data replies came back {window}: their DC time lags by more "
+                                   f"than {self._reply_age.tolerance_ns * 1e-6:.0f} ms ({self._reply_age.late} late)")
         detail = f"working counter {wkc} != {self._expected_wkc} {window}"
         per_slave = self._expected_wkc // len(cfg.slaves) if self._expected_wkc % len(cfg.slaves) == 0 else 0
         if per_slave and 0 <= wkc < self._expected_wkc and wkc % per_slave == 0:
