@@ -347,6 +347,24 @@ def test_late_chunk_starting_from_rest_is_delayed_and_later_chunks_keep_the_offs
     assert (fields["delivery_margin_min"], fields["delivery_margin_last"], fields["cycle_offset"]) == (-5, 30, 5)
 
 
+def test_the_hardware_s_own_hold_on_the_bus_timeline_replaces_a_delayed_trajectory_from_its_cycle():
+    """After a fault and reset the hardware holds where the drives are: a delayed trajectory's
+    offset must not shift that hold row into the future (the old rows would play in between)."""
+    buf = SetpointBuffer(NAMES, PERIOD, AMAX)
+    buf.write_chunk(0, np.zeros((10, 3)), None, 0)
+    play(buf, range(0, 20))
+    motion = ramp_rows(np.zeros(3), [0.5, 0.0, 0.0], 200)
+    motion[0] = 0.5 * AMAX[0] * PERIOD ** 2 * np.array([1, 0, 0])
+    buf.write_chunk(15, motion, None, 4)  # 5 cycles late: delayed, offset 5
+    play(buf, range(20, 60))
+    assert buf.cycle_offset == 5
+    here = np.array([0.3, 0.0, 0.0])
+    buf.write_chunk(60, here[None, :], np.zeros((1, 3)), 0, bus_timeline=True)
+    p, _, sps = play(buf, range(60, 80))
+    np.testing.assert_allclose(p, np.tile(here, (20, 1)))  # from cycle 60 on: the hold, nothing of id 4
+    assert all(sp.trajectory_id == 0 for sp in sps) and buf.cycle_offset == 0
+
+
 def test_starts_report_each_trajectory_once_and_keep_the_last_few():
     buf = SetpointBuffer(NAMES, PERIOD, AMAX)
     play(buf, range(0, 5))

@@ -957,7 +957,7 @@ class EthercatMaster(HardwareInterface):
                 # Resume holding the ACTUAL position: replace whatever the buffer held by a hold
                 # row and play it now, so the buffer's last setpoint is the actual position at rest.
                 first = self._cycle + 1
-                self._buffer.write_chunk(first, self._position[None, :], np.zeros((1, n)), 0)
+                self._buffer.write_chunk(first, self._position[None, :], np.zeros((1, n)), 0, bus_timeline=True)
                 self._last_setpoint = None
                 self.write(self._buffer.next_setpoint(first, self._position, np.zeros(n)))
                 self._controlword = [int(cia402.ControlCommand.ENABLE_OPERATION)] * n

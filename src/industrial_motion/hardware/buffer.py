@@ -104,7 +104,7 @@ class SetpointBuffer:
         self._starts = []             # TrajectoryStart, newest last, at most STARTED_HISTORY
 
     # ------------------------------------------------------------------ writer side
-    def write_chunk(self, first_cycle, positions, velocities=None, trajectory_id=0):
+    def write_chunk(self, first_cycle, positions, velocities=None, trajectory_id=0, bus_timeline=False):
         """Replace every row at or after ``first_cycle`` by the chunk.
 
         Parameters
@@ -116,6 +116,10 @@ class SetpointBuffer:
             When omitted, played velocities are backward differences of the positions.
         trajectory_id : int
             Goal id reported with each played row (0 = hold command).
+        bus_timeline : bool
+            ``first_cycle`` is a bus cycle as the hardware counts it (its own hold after an enable or
+            reset), not a writer's: the cycle offset of a delayed start (:meth:`_place`) is cleared
+            instead of added, so the chunk replaces every row from ``first_cycle`` on.
 
         Raises
         ------
@@ -144,6 +148,8 @@ class SetpointBuffer:
             if self._halted:
                 raise InvalidInput(f"SetpointChunk trajectory_id {int(trajectory_id)} refused: the hardware stopped "
                                    "on a fault and holds until it is reset")
+            if bus_timeline:
+                self.cycle_offset = 0
             self._note_delivery(first_cycle, int(trajectory_id))
             first_cycle = self._place(first_cycle, pos[0])
             # Drop rows already played, then the rows at or after first_cycle.
