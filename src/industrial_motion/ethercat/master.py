@@ -576,9 +576,16 @@ class EthercatMaster(HardwareInterface):
                                "needs CAP_NET_RAW (see README, 'EtherCAT master')") from None
         self._bus = bus
         soem_sockets = _open_fds() - fds_before
+        # Slaves that boot after the master, or a host that keeps the link's other end off the CPU
+        # for longer than SOEM's 20 ms detection broadcast: ask again until state_timeout.
+        deadline = time.monotonic() + cfg.state_timeout
         found = bus.config_init()
+        while found <= 0 and time.monotonic() < deadline:
+            time.sleep(SUPERVISOR_PERIOD)
+            found = bus.config_init()
         if found <= 0:
-            raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' "
+            raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' within state_timeout "
+                               f"{cfg.state_timeout} s "
                                f"(expected {len(cfg.slaves)}: first '{cfg.slaves[0].name}')")
         self._check_identities(bus.slaves)
         for slave, slave_cfg in zip(bus.slaves, cfg.slaves):

@@ -50,14 +50,13 @@ RECV_TIMEOUT = 0.002  # s, idle wake-up of the bus loop without frames (watchdog
 SO_TIMESTAMPNS = 35  # asm-generic/socket.h: kernel receive time of each frame (struct timespec, CLOCK_REALTIME)
 #: s. A frame that waited longer than this between reaching the slave end of the link and its reply
 #: leaving is dropped unanswered. On a wire a frame passes the slaves in microseconds; here it can
-#: wait in the socket while the host has the emulator off the CPU, and a late answer can be worse
-#: than none: SOEM hands out 16 frame indices in turn, so at a 1 kHz cycle a reply about 16 ms late
-#: carries the index of a newer request and gives the master inputs from the past (seen: inputs 16
-#: cycles old after a 50 ms host stall, read as a frozen encoder and a drive fault found 17 cycles
-#: late). Below that, a late reply is still useful: SOEM resends a datagram every 2 ms under the same
-#: index until its timeout (up to 20 ms), and takes the first answer. Dropped frames are lost
-#: frames to the master: counted, and a fault only past its bus_timeout.
-STALE_FRAME_AGE = 0.010
+#: wait in the socket while the host has the emulator off the CPU. No SOEM wait uses an answer that
+#: late (it resends a datagram every 2 ms under the same index until its timeout, at most
+#: EC_TIMEOUTSAFE = 20 ms, and takes the first answer), and a later one is worse than none: SOEM
+#: hands out its 16 frame indices in turn, so a reply late enough carries the index of a newer
+#: request. Dropped frames are lost frames to the master: counted, and a fault only past its
+#: bus_timeout. (The master also refuses late process-data replies by their DC time: reply_age.)
+STALE_FRAME_AGE = 0.020
 LATENCY_RING = 1 << 16  # receive->send times kept (frames)
 
 RX_ERROR_INVALID_FRAME_PORT0 = 0x0300  # ESC RX error counter: invalid frame (CRC) on port 0
