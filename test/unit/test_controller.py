@@ -585,3 +585,17 @@ def test_a_velocity_peak_between_bus_cycles_is_rejected_naming_joint_time_and_va
     # The same motion 3e-6 smaller is accepted: its peak is below the limit.
     slower = quintic_goal([delta * (1 - 3e-6)], T=duration, names=("j1",), start_time=0.0105)
     run.ex.submit(slower, run.cycle)
+
+
+def test_a_goal_after_the_stream_clock_stepped_back_past_the_kept_history_starts_from_the_oldest_row():
+    # Late starts from rest can add up to a cycle offset larger than the history kept behind the
+    # played cycle: "now" on the stream then lies before the oldest kept row. The new goal is
+    # bridged from that row (a later start), instead of indexing a row that was dropped.
+    run = BufferedRunner(transport=lambda k: 3)
+    run.step(3000)
+    oldest = run.ex._hist.first
+    run.ex.note_cycle_offset(run.cycle - 5, 2500)  # the hardware reports a 2.5 s offset
+    assert run.ex.clock.stream_now(run.cycle) + run.ex.config.start_delay_cycles < oldest
+    bridge = run.ex._replacement_bridge(run.ex.clock.stream_now(run.cycle), 0)
+    assert bridge.cycle == oldest and bridge.at_rest
+    np.testing.assert_allclose(bridge.position, run.q)

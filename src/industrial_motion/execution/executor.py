@@ -345,9 +345,12 @@ class TrajectoryExecutor:
         return self._bridge(stream_now + max(self.replacement_lead_cycles, self.config.start_delay_cycles) + extra)
 
     def _bridge(self, cycle) -> _Bridge:
-        """Desired state at stream ``cycle`` that a new goal starts from."""
-        self._extend(cycle)
+        """Desired state at stream ``cycle`` that a new goal starts from; never before the oldest row
+        kept (a late start from rest raises the hardware's cycle offset, which moves the stream
+        clock back: the start is then delayed to that row, not made from a row already dropped)."""
         h = self._hist
+        cycle = max(int(cycle), h.first)
+        self._extend(cycle)
         k = h.index(cycle)
         at_rest = bool(h.s[k] <= SCALE_AT_REST or np.all(np.abs(h.v[k]) <= DESIRED_VELOCITY_AT_REST))
         zero = np.zeros_like(h.p[k])
