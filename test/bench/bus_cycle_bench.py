@@ -24,7 +24,7 @@ import numpy as np
 import psutil
 
 from industrial_motion.ethercat.config import load_config
-from industrial_motion.ethercat.master import FaultCause
+from industrial_motion.ethercat.faults import FaultCause
 from industrial_motion.hardware.interface import SetpointChunkData
 from industrial_motion.hardware.process import HardwareProcess, default_cpu
 from industrial_motion.ethercat.virtual import veth

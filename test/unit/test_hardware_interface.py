@@ -6,7 +6,7 @@ import pytest
 from event_wait import wait_for
 
 from industrial_motion.errors import InvalidInput
-from industrial_motion.ethercat.master import _CycleTiming
+from industrial_motion.ethercat.pacing import CycleTiming
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
                                                   periods_from_ring)
@@ -290,7 +290,7 @@ def test_periods_from_ring_drops_entries_the_writer_overwrote_during_the_copy():
 
 
 def test_cycle_timing_periods_since_wraps_and_converts_ns_to_s():
-    timing = _CycleTiming(1_000_000, window=16)
+    timing = CycleTiming(1_000_000, window=16)
     starts_ns = np.round(_known_starts(40) * 1e9).astype(np.int64)
     for t in starts_ns:
         timing.record(int(t))

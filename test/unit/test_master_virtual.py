@@ -17,8 +17,9 @@ pysoem = pytest.importorskip("pysoem")
 from industrial_motion.ethercat import cia402  # noqa: E402
 from industrial_motion.ethercat.config import config_from_dict, load_config  # noqa: E402
 from industrial_motion.model.limits import JointLimits  # noqa: E402
-from industrial_motion.ethercat.master import (BringUpError, EthercatMaster, FaultCause,  # noqa: E402
-                                               SlaveMismatch)
+from industrial_motion.ethercat.bringup import BringUpError, SlaveMismatch  # noqa: E402
+from industrial_motion.ethercat.faults import FaultCause  # noqa: E402
+from industrial_motion.ethercat.master import EthercatMaster  # noqa: E402
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
 from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess  # noqa: E402
 
@@ -274,9 +275,10 @@ def _move_through_a_stall(rig, stall):
 @pytest.mark.parametrize("stall", [0.005, 0.020, 0.060])
 def test_a_stall_shorter_than_the_bus_timeout_is_counted_and_the_motion_continues_without_a_step(rig, stall):
     master, first, positions, gaps_before = _move_through_a_stall(rig, stall)
-    assert wait_for(lambda: master.status().gaps_over_2ms > gaps_before, 2.0)
-    status = master.status()
-    assert status.longest_gap >= stall
+    # the event itself: a gap at least as long as the stall (the loaded host adds gaps of its own,
+    # so a count above the one before is not yet the injected one)
+    assert wait_for(lambda: master.status().longest_gap >= stall, 2.0), master.status().longest_gap
+    assert master.status().gaps_over_2ms > gaps_before
     end = first + len(positions) + 300
     assert wait_for(lambda: master.read().cycle > end or master.fault, 5.0)
     # no fault: neither the master's step check nor the drives' own (0x8612 reference limit)
