@@ -104,3 +104,29 @@ def test_the_module_import_graph_is_acyclic():
     for node in sorted(graph):
         if node not in state:
             visit(node)
+
+
+#: Inside ethercat/: which of its modules each may import (docs/architecture.md, "The EtherCAT
+#: master"). The cycle step is pure: no socket, thread, clock or pysoem.
+ETHERCAT_MAY_IMPORT = {
+    "faults": {"cia402"},
+    "cycle": {"cia402", "config", "faults"},
+    "bringup": {"cia402", "faults"},
+    "supervisor": {"cia402", "cycle", "faults"},
+    "pacing": set(),
+    "master": {"bringup", "cia402", "config", "cycle", "faults", "pacing", "supervisor"},
+}
+CYCLE_FORBIDDEN = {"socket", "threading", "time", "pysoem", "queue", "multiprocessing"}
+
+
+@pytest.mark.parametrize("module", sorted(ETHERCAT_MAY_IMPORT))
+def test_the_master_s_modules_keep_their_seams(module):
+    name = f"industrial_motion.ethercat.{module}"
+    imports = dict(MODULES)[name]
+    own = {m.split(".")[2] for m, _ in imports
+           if m.startswith("industrial_motion.ethercat.") and m.count(".") == 2 and m in NAMES}
+    assert own <= ETHERCAT_MAY_IMPORT[module], f"{name} imports {sorted(own - ETHERCAT_MAY_IMPORT[module])}"
+    if module == "cycle":
+        tops = {m.split(".")[0] for m, _ in imports}
+        assert not tops & CYCLE_FORBIDDEN, f"the cycle step must stay pure: imports {sorted(tops & CYCLE_FORBIDDEN)}"
+
