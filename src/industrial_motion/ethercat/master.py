@@ -39,7 +39,7 @@ from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, wrap_int32
 from industrial_motion.ethercat.cycle import Cycle, CycleCommand, CycleInputs, CycleMode
 from industrial_motion.ethercat.faults import BusFault, BusHealth
-from industrial_motion.ethercat.pacing import TIMING_WINDOW, AbsoluteSleeper, CycleTiming, CycleTimingSummary
+from industrial_motion.ethercat.pacing import AbsoluteSleeper, CycleTiming, CycleTimingSummary
 from industrial_motion.ethercat.supervisor import RECOVERY_TIMEOUT, Supervisor
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
@@ -216,7 +216,7 @@ class EthercatMaster(HardwareInterface):
         return self._cycle_logic.state.mode is CycleMode.RUNNING
 
     def timing(self, last=None) -> CycleTimingSummary:
-        """Period statistics over the timing window (:data:`TIMING_WINDOW` cycles) or its ``last`` cycles."""
+        """Period statistics over the timing window (``pacing.TIMING_WINDOW`` cycles) or its ``last`` cycles."""
         p = self._timing.periods(last)
         if p.size == 0:
             return CycleTimingSummary(self._timing.count, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.deadline_misses,
@@ -228,7 +228,7 @@ class EthercatMaster(HardwareInterface):
 
     def cycle_periods_since(self, cycle) -> CyclePeriodsData:
         """Start-to-start periods of the executed cycles from index ``cycle`` on (see
-        :meth:`HardwareInterface.cycle_periods_since`); the ring buffer keeps :data:`TIMING_WINDOW`
+        :meth:`HardwareInterface.cycle_periods_since`); the ring buffer keeps ``pacing.TIMING_WINDOW``
         cycles. Indices count the cycles the loop ran since start (or :meth:`reset_timing`): a lost
         whole period advances the bus cycle number but not this index."""
         return self._timing.periods_since(cycle)
