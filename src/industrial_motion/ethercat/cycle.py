@@ -57,9 +57,12 @@ class CycleCommand(enum.Enum):
     DISABLE = 3     # stop: disable every drive
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CycleInputs:
     """One cycle's decoded process data (the image of the last frame; trusted only when valid).
+
+    The three records of a step are built every cycle: slotted, not frozen (a frozen dataclass
+    costs about eight times as much to build).
 
     Attributes
     ----------
@@ -87,7 +90,7 @@ class CycleInputs:
     commands: Tuple[CycleCommand, ...] = ()
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CycleOutputs:
     """What to send at the next deadline: per drive controlword (0x6040), target position (0x607A,
     counts, not yet wrapped to int32) and the velocity feed-forward (rad/s, for 0x60B1)."""
@@ -97,7 +100,7 @@ class CycleOutputs:
     velocity: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CycleResult:
     """Of one step: ``outputs`` to stage (None: resend the last ones), the faults raised this
     cycle (``latched`` the one that stopped the motion, if it was raised now), whether the
