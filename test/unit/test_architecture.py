@@ -110,7 +110,8 @@ def test_the_module_import_graph_is_acyclic():
 #: master"). The cycle step is pure: no socket, thread, clock or pysoem.
 ETHERCAT_MAY_IMPORT = {
     "faults": {"cia402"},
-    "cycle": {"cia402", "config", "faults"},
+    "cycle": {"cia402", "config", "faults", "reply_age"},
+    "reply_age": set(),
     "bringup": {"cia402", "faults"},
     "supervisor": {"cia402", "cycle", "faults"},
     "pacing": set(),

@@ -275,3 +275,27 @@ def test_disable_brings_every_drive_to_a_de_energised_state():
     assert result.disabled and rig.drives.states == ["SWITCH_ON_DISABLED"] * N
     seen = {cw for r in rig.results[enabled_results:] for cw in r.outputs.controlword}
     assert seen <= {SWITCH_ON, DISABLE_VOLTAGE}  # DISABLE_OPERATION (= 0x07), then DISABLE_VOLTAGE
+
+
+def test_a_reply_whose_dc_time_lags_is_a_lost_frame_not_inputs_from_the_past():
+    rig = Rig()
+    rig.enable()
+    offset = 5_000_000_000  # ns, reference clock minus the master's monotonic clock
+    for _ in range(5):
+        rig.now += T
+        rig.cycle.step(_with_dc(rig, offset))
+    lost, cycle = rig.cycle.state.lost_frames, rig.cycle.state.cycle
+    rig.drives.reported[:] += 1000  # what a stale reply would claim
+    rig.now += T
+    result = rig.cycle.step(_with_dc(rig, offset - 10_000_000))  # passed the reference slave 10 ms ago
+    assert rig.cycle.state.lost_frames == lost + 1 and rig.cycle.state.cycle == cycle and not result.publish
+    assert rig.cycle.reply_age.late == 1
+    rig.now += T
+    assert rig.cycle.step(_with_dc(rig, offset)).publish and rig.cycle.state.cycle == cycle + 1
+
+
+def _with_dc(rig, offset_ns):
+    """The drives' inputs at ``rig.now`` with a DC time ``offset_ns`` ahead of the master's clock."""
+    inputs = rig.drives.inputs(rig.now)
+    inputs.dc_time = int(rig.now * 1e9) + offset_ns
+    return inputs

@@ -267,18 +267,20 @@ def _move_through_a_stall(rig, stall):
     delta = np.array([0.5, -0.5, 0.5, -0.5, 0.5, -0.5])
     first, positions = rig.move(delta, duration=0.5)
     assert wait_for(lambda: master.read().cycle > first + 200, 3.0)  # mid-motion, near peak velocity
-    gaps_before = master.status().gaps_over_2ms
+    gaps_before, stalls = master.status().gaps_over_2ms, master.stalls_taken
     master.inject_stall(stall)
+    # the event itself: the cycle slept the stall (the loaded host adds gaps of its own, so a gap
+    # count above the one before is not yet the injected one)
+    assert wait_for(lambda: master.stalls_taken > stalls, 2.0)
     return master, first, positions, gaps_before
 
 
 @pytest.mark.parametrize("stall", [0.005, 0.020, 0.060])
 def test_a_stall_shorter_than_the_bus_timeout_is_counted_and_the_motion_continues_without_a_step(rig, stall):
     master, first, positions, gaps_before = _move_through_a_stall(rig, stall)
-    # the event itself: a gap at least as long as the stall (the loaded host adds gaps of its own,
-    # so a count above the one before is not yet the injected one)
+    # the next valid cycle after the stall records a gap at least as long as the stall
     assert wait_for(lambda: master.status().longest_gap >= stall, 2.0), master.status().longest_gap
-    assert master.status().gaps_over_2ms > gaps_before
+    assert wait_for(lambda: master.status().gaps_over_2ms > gaps_before, 2.0)
     end = first + len(positions) + 300
     assert wait_for(lambda: master.read().cycle > end or master.fault, 5.0)
     # no fault: neither the master's step check nor the drives' own (0x8612 reference limit)
@@ -361,7 +363,9 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     # recovery
     rig.bus.inject(FaultKind.CLEAR)
     result = master.reset()
-    assert result.success, result.message
+    assert result.success, (f"{result.message}; emulator {rig.bus.stats()}; late replies {master.late_replies}; "
+                            f"drives {[(s.cia402_state, s.position_actual, s.target_position) for s in rig.bus.snapshot()]}; "
+                            f"faults {[f.message() for f in master.faults]}")
     st = master.status()
     assert not st.fault and st.drive_states == ("OPERATION_ENABLED",) * N and st.slave_al_states == (8,) * N
     actual, target, _ = rig.drives()

@@ -31,6 +31,7 @@ from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper
 from industrial_motion.ethercat.faults import EC_NOFRAME, BusFault, FaultCause
+from industrial_motion.ethercat.reply_age import ReplyAgeFilter
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import GapCounter, Setpoint
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
@@ -78,6 +79,8 @@ class CycleInputs:
         Per drive: 0x603F and 0x6061, None where not mapped.
     commands : tuple of CycleCommand
         Sent by other threads since the last step, oldest first.
+    dc_time : int or None
+        ns, the reference clock's system time the reply carries (ESC 0x0910); None without DC.
     """
 
     now: float
@@ -88,6 +91,7 @@ class CycleInputs:
     error_code: Sequence[Optional[int]] = ()
     mode_display: Sequence[Optional[int]] = ()
     commands: Tuple[CycleCommand, ...] = ()
+    dc_time: Optional[int] = None
 
 
 @dataclass(slots=True)
@@ -191,6 +195,7 @@ class Cycle:
         self.upper = np.asarray(limits.upper, dtype=float) + LIMIT_TOLERANCE
         self.lower = np.asarray(limits.lower, dtype=float) - LIMIT_TOLERANCE
         self.gaps = GapCounter()
+        self.reply_age = ReplyAgeFilter()   # late (index-aliased) replies are lost frames
         self.state = CycleState(self.n)
         self._new: List[BusFault] = []
         self._latched: Optional[BusFault] = None
@@ -270,6 +275,8 @@ class Cycle:
             valid = inputs.wkc >= self.expected_wkc - 2 * n
         else:
             valid = inputs.wkc == self.expected_wkc
+        if valid and inputs.dc_time is not None and not self.reply_age.fresh(inputs.dc_time, int(now * 1e9)):
+            valid = False  # a late reply under a reused frame index: inputs from the past
         watched = mode in (CycleMode.RUNNING, CycleMode.ENABLING) and s.fault is None
         if watched and not s.watched:
             s.last_valid = now  # the timeout runs from the start of the watch (enable, reset)
@@ -286,6 +293,10 @@ class Cycle:
                 self._faulted_step(s.states)
                 self._staged = True
                 return True
+            # The unchanged target resent tells the drives to stand still (CSP): a stop ramp that
+            # starts after this silence starts from rest at that target, not from the velocity of a
+            # row the drives never got (else they would move on by v^2 / 2a after stopping).
+            s.command_velocity = np.zeros(n)
             return False
         s.bad_streak = 0
         self.gaps.record(now)
@@ -377,7 +388,7 @@ class Cycle:
             # Resume holding the ACTUAL position: replace whatever the buffer held by a hold
             # row and play it now, so the buffer's last setpoint is the actual position at rest.
             first = s.cycle + 1
-            self.buffer.write_chunk(first, s.position[None, :], np.zeros((1, n)), 0)
+            self.buffer.write_chunk(first, s.position[None, :], np.zeros((1, n)), 0, bus_timeline=True)
             s.last_setpoint = None
             self.write(self.buffer.next_setpoint(first, s.position, np.zeros(n)))
             s.controlword = [int(cia402.ControlCommand.ENABLE_OPERATION)] * n
@@ -494,6 +505,10 @@ class Cycle:
                   f"({s.bad_streak} consecutive cycles)")
         if wkc == EC_NOFRAME:
             return BusFault(s.cycle, FaultCause.NO_FRAME, detail=f"no process-data frame came back {window}")
+        if wkc == expected:  # right working counter, but the reply was a late one
+            return BusFault(s.cycle, FaultCause.NO_FRAME,
+                            detail=f"only late process-data replies came back {window}: their DC time lags by more "
+                                   f"than {self.reply_age.tolerance_ns * 1e-6:.0f} ms ({self.reply_age.late} late)")
         detail = f"working counter {wkc} != {expected} {window}"
         per_slave = expected // len(cfg.slaves) if expected % len(cfg.slaves) == 0 else 0
         if per_slave and 0 <= wkc < expected and wkc % per_slave == 0:

@@ -107,6 +107,7 @@ class EthercatMaster(HardwareInterface):
         self._bus = None
         self._timing = CycleTiming(self._period_ns)
         self._stall_request = 0.0               # s, injected stall the cycle thread sleeps once
+        self.stalls_taken = 0                   # injected stalls the cycle thread has slept (tests wait on it)
         self._sleeper = AbsoluteSleeper()
         self._health = BusHealth(n)
         self._cycle_logic = Cycle(config, limits, self._buffer, [io.mode_display is not None for io in self._io])
@@ -159,7 +160,8 @@ class EthercatMaster(HardwareInterface):
 
     def inject_stall(self, seconds) -> None:
         """Let the cycle thread sleep ``seconds`` once before its next exchange: a host stall of
-        the cyclic path, on purpose (tests and benches of the bus-timeout rule)."""
+        the cyclic path, on purpose (tests and benches of the bus-timeout rule); :attr:`stalls_taken`
+        counts the stalls slept."""
         if not (math.isfinite(seconds) and 0.0 < seconds <= 1.0):
             raise InvalidInput(f"inject_stall seconds = {seconds} must be in (0, 1] s")
         self._stall_request = float(seconds)
@@ -209,6 +211,12 @@ class EthercatMaster(HardwareInterface):
         """Every fault the cycle raised since start (the last :data:`FAULT_HISTORY`), oldest first;
         :attr:`fault` is the latched one that stopped the motion."""
         return tuple(self._faults)
+
+    @property
+    def late_replies(self) -> int:
+        """Process-data replies with the right working counter that were not used because their DC
+        time showed them late (a reused frame index; :mod:`.reply_age`); counted in lost_frames too."""
+        return self._cycle_logic.reply_age.late
 
     @property
     def operational(self) -> bool:
@@ -393,6 +401,7 @@ class EthercatMaster(HardwareInterface):
             stall, self._stall_request = self._stall_request, 0.0
             if stall:
                 time.sleep(stall)  # injected host stall (inject_stall): the cycle is not run meanwhile
+                self.stalls_taken += 1
             now = time.monotonic_ns()
             late = now - deadline
             if late > miss_ns:
@@ -403,16 +412,16 @@ class EthercatMaster(HardwareInterface):
             bus.send_processdata(release_gil=True)
             wkc = bus.receive_processdata(self._receive_timeout_us, release_gil=True)
             received = time.monotonic_ns()
-            self._run_cycle(wkc, received)
+            self._run_cycle(bus, wkc, received)
             self._timing.record_work(received - now, time.monotonic_ns() - received)
             deadline += period_ns + self._dc_correction(bus)
 
-    def _run_cycle(self, wkc, received_ns):
+    def _run_cycle(self, bus, wkc, received_ns):
         """Commands, the cycle's step on the decoded inputs, then its faults and outputs."""
         logic = self._cycle_logic
         commands, applied = self._drain_commands()
         try:
-            result = logic.step(self._decode_inputs(wkc, received_ns, commands))
+            result = logic.step(self._decode_inputs(wkc, received_ns, commands, bus))
         except Exception as exc:  # the cyclic path never throws: hold and report
             if CycleCommand.RESET in commands:
                 self._health.clear()
@@ -446,7 +455,7 @@ class EthercatMaster(HardwareInterface):
                 break
         return tuple(c for c, _ in items), [e for _, e in items]
 
-    def _decode_inputs(self, wkc, received_ns, commands) -> CycleInputs:
+    def _decode_inputs(self, wkc, received_ns, commands, bus) -> CycleInputs:
         statuswords, raw, velocity, errors, modes = [], [], [], [], []
         for slave, unpack, sw, pos, vel, err, mode in self._input_plan:
             values = unpack(slave.input)
@@ -457,7 +466,7 @@ class EthercatMaster(HardwareInterface):
             errors.append(None if err is None else values[err])
             modes.append(None if mode is None else values[mode])
         return CycleInputs(received_ns * 1e-9, wkc, statuswords, raw, velocity if self._velocity_mapped else None,
-                           errors, modes, commands)
+                           errors, modes, commands, bus.dc_time if self.config.dc_enabled else None)
 
     def _stage_outputs(self, outputs):
         wire = wrap_int32(outputs.target_counts).tolist()
