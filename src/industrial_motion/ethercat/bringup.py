@@ -33,6 +33,8 @@ MAILBOX_ATTEMPTS = 3
 STATE_CHECK_TIMEOUT_US = 50000
 #: s. Poll period of a non-blocking wait for a state (the cycle thread keeps the frames going).
 STATE_POLL_PERIOD = 0.01
+#: s. Pause between two detection broadcasts (config_init) while no slave answers.
+DETECTION_RETRY_PERIOD = 0.01
 
 
 class BringUpError(MotionError):
@@ -94,9 +96,16 @@ def open_bus(cfg):
 
 def configure_to_safeop(bus, cfg, io, health: BusHealth) -> None:
     """config_init, identities, hooks, config_dc, config_map, process-image check, wait for SAFE-OP."""
+    # Slaves that boot after the master, or a host that keeps the link's other end off the CPU
+    # for longer than SOEM's 20 ms detection broadcast: ask again until state_timeout.
+    deadline = time.monotonic() + cfg.state_timeout
     found = bus.config_init()
+    while found <= 0 and time.monotonic() < deadline:
+        time.sleep(DETECTION_RETRY_PERIOD)
+        found = bus.config_init()
     if found <= 0:
-        raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' "
+        raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' within state_timeout "
+                           f"{cfg.state_timeout} s "
                            f"(expected {len(cfg.slaves)}: first '{cfg.slaves[0].name}')")
     check_identities(cfg, bus.slaves)
     for slave, slave_cfg in zip(bus.slaves, cfg.slaves):
