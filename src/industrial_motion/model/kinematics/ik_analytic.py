@@ -69,6 +69,16 @@ class IkSolutions:
     branch: np.ndarray
 
 
+def _plus_minus_cos_sin(c_base, s_base, c_delta, s_delta, shape):
+    """cos and sin of base ± delta (last axis: "+", "-") by the addition theorems, arrays of ``shape``."""
+    cc, ss, cs, sc = c_base * c_delta, s_base * s_delta, c_base * s_delta, s_base * c_delta
+    c = np.empty(shape)
+    s = np.empty(shape)
+    c[..., 0], c[..., 1] = cc - ss, cc + ss
+    s[..., 0], s[..., 1] = sc + cs, sc - cs
+    return c, s
+
+
 class AnalyticIk:
     """All-branch closed-form IK for an OPW-class RobotModel (see module docstring).
 
@@ -112,19 +122,46 @@ class AnalyticIk:
         """Raw branch solutions (N, 8, 6) (NaN where none) and the reach distance (N,) m."""
         g = self.geometry
         n = poses.shape[0]
+        r_c, w = self._canonical_target(poses)
+        wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
+        q1, c1, s1, bad1, rho = self._shoulder_roots(wx, wy, ref)
+        vx = c1 * wx[:, None] + s1 * wy[:, None] - g.axis2_point[0]  # (N, 2)
+        vz = (wz - g.axis2_point[1])[:, None]  # (N, 1)
+        theta3, c3, s3, bad3, reach2 = self._elbow_roots(vx, vz)
+        q2, c23, s23 = self._upper_arm_angle(vx, vz, c3, s3)
+        (q4a, q5a, q6a), (q4b, q5b, q6b) = self._wrist_roots(r_c, c1, s1, c23, s23, ref)
+        out = np.empty((n, 2, 2, 2, 6))
+        out[..., 0] = q1[:, :, None, None]
+        out[..., 1] = q2[..., None]
+        out[..., 2] = (g.axis3_sign * theta3)[..., None]
+        out[..., 0, 3], out[..., 1, 3] = q4a, q4b
+        out[..., 0, 4], out[..., 1, 4] = q5a, q5b
+        out[..., 0, 5], out[..., 1, 5] = q6a, q6b
+        exists13 = ~bad1[:, None] & ~bad3  # (N, 2): this shoulder root has elbow roots
+        out = out.reshape(n, 8, 6)
+        if not exists13.all():
+            out[~np.repeat(exists13, 4, axis=1)] = np.nan
+        return out, self._reach_distance(reach2, exists13, bad1, rho)
+
+    def _canonical_target(self, poses):
+        """Canonical frame: :math:`r_c = R_{bc}^T R` (N, 3, 3), :math:`w = R_{bc}^T (p + R d - o_{bc})` (N, 3) m."""
+        g = self.geometry
         rot_bc = g.base_M_canon[:3, :3]
-        # target in the canonical frame: r_c = rot_bc^T R, wrist centre w = rot_bc^T (p + R d - o)
         r_t = poses[:, :3, :3]
         w = poses[:, :3, 3] + r_t @ g.tip_to_wrist - g.base_M_canon[:3, 3]
         if self._canon_identity:
-            r_c = r_t
-        else:
-            r_c = rot_bc.T @ r_t
-            w = w @ rot_bc
-        wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
+            return r_t, w
+        return rot_bc.T @ r_t, w @ rot_bc
+
+    def _shoulder_roots(self, wx, wy, ref):
+        """The two shoulder roots :math:`q_1 = \\varphi \\pm \\arccos(W_{0,y}/\\rho)` (N, 2) rad.
+
+        Returns q1 and its cos c1 / sin c1 (N, 2), bad1 (N,) (no root) and ρ (N,) m.  On axis 1
+        (ρ ≈ 0) q1 is free: φ is taken from the reference ``ref[:, 0]``.
+        """
+        n = wx.shape[0]
         rho = np.hypot(wx, wy)
-        c_lat = g.wrist_zero[1]
-        # --- q1: two shoulder roots, q1 = phi +- acos(c_lat / rho)
+        c_lat = self.geometry.wrist_zero[1]
         degenerate = rho < STRUCTURE_TOLERANCE
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio1 = np.where(degenerate, 0.0, c_lat / rho)
@@ -140,29 +177,32 @@ class AnalyticIk:
         sd1 = np.sqrt((1.0 - cd1) * (1.0 + cd1))  # sin(delta1), consistent with arccos
         q1 = np.empty((n, 2))
         q1[:, 0], q1[:, 1] = phi + delta1, phi - delta1
-        # cos / sin of phi +- delta1 by the addition theorems (no further transcendental calls)
-        cc, ss, cs, sc = c_phi * cd1, s_phi * sd1, c_phi * sd1, s_phi * cd1
-        c1 = np.empty((n, 2))
-        s1 = np.empty((n, 2))
-        c1[:, 0], c1[:, 1] = cc - ss, cc + ss
-        s1[:, 0], s1[:, 1] = sc + cs, sc - cs
-        vx = c1 * wx[:, None] + s1 * wy[:, None] - g.axis2_point[0]  # (N, 2)
-        vz = (wz - g.axis2_point[1])[:, None]  # (N, 1)
-        # --- q3: two elbow roots per shoulder root, theta3 = psi3 +- acos(ratio3)
+        c1, s1 = _plus_minus_cos_sin(c_phi, s_phi, cd1, sd1, (n, 2))
+        return q1, c1, s1, bad1, rho
+
+    def _elbow_roots(self, vx, vz):
+        """The two elbow roots :math:`\\theta_3 = \\psi_3 \\pm \\arccos(K_3/\\rho_3)` per shoulder root.
+
+        vx (N, 2), vz (N, 1): wrist centre relative to axis 2 in the arm plane, m.  Returns θ3, its
+        cos c3 / sin s3 (N, 2, 2), bad3 (N, 2) (no root) and the squared reach |v|² (N, 2) m².
+        """
+        g = self.geometry
         reach2 = vx * vx + vz * vz
         ratio3 = (0.5 * reach2 - g.k3_offset) / g.rho3
         bad3 = np.abs(ratio3) > 1.0 + ACOS_SLACK
         cd3 = np.clip(ratio3, -1.0, 1.0)
         delta3 = np.arccos(cd3)
         sd3 = np.sqrt((1.0 - cd3) * (1.0 + cd3))
-        theta3 = np.empty((n, 2, 2))
+        theta3 = np.empty(vx.shape + (2,))
         theta3[:, :, 0], theta3[:, :, 1] = g.psi3 + delta3, g.psi3 - delta3
-        c_psi, s_psi = self._c_psi3, self._s_psi3
-        cc, ss, cs, sc = c_psi * cd3, s_psi * sd3, c_psi * sd3, s_psi * cd3
-        c3 = np.empty((n, 2, 2))
-        s3 = np.empty((n, 2, 2))
-        c3[:, :, 0], c3[:, :, 1] = cc - ss, cc + ss
-        s3[:, :, 0], s3[:, :, 1] = sc + cs, sc - cs
+        c3, s3 = _plus_minus_cos_sin(self._c_psi3, self._s_psi3, cd3, sd3, vx.shape + (2,))
+        return theta3, c3, s3, bad3, reach2
+
+    def _upper_arm_angle(self, vx, vz, c3, s3):
+        """q2 (N, 2, 2) rad taking :math:`p_{23} + R_y(\\theta_3) w_3` onto v, cos and sin of q2 + θ3.
+
+        With the wrist centre on axis 2 q2 is arbitrary: 0 is taken."""
+        g = self.geometry
         ax = g.p23[0] + c3 * g.w3[0] + s3 * g.w3[1]
         az = g.p23[1] - s3 * g.w3[0] + c3 * g.w3[1]
         vxe, vze = vx[:, :, None], vz[:, :, None]
@@ -172,12 +212,19 @@ class AnalyticIk:
         r_q2 = np.hypot(x_q2, y_q2)
         with np.errstate(divide="ignore", invalid="ignore"):
             c2, s2 = x_q2 / r_q2, y_q2 / r_q2
-        if not (r_q2 > 0).all():  # wrist centre on axis 2: q2 arbitrary, take 0
+        if not (r_q2 > 0).all():
             zero = ~(r_q2 > 0)
             q2, c2, s2 = np.where(zero, 0.0, q2), np.where(zero, 1.0, c2), np.where(zero, 0.0, s2)
-        c23 = c2 * c3 - s2 * s3
-        s23 = s2 * c3 + c2 * s3
-        # --- wrist: Mx = E^T Ry(-phi23) Rz(-q1) R_c K = Rx(q4) Ry(q5 + psi5) Rx(q6)
+        return q2, c2 * c3 - s2 * s3, s2 * c3 + c2 * s3
+
+    def _wrist_roots(self, r_c, c1, s1, c23, s23, ref):
+        """The two wrist roots ((q4, q5, q6) "+", (q4, q5, q6) "-"), each (N, 2, 2) rad.
+
+        X-Y-X decomposition :math:`M_x = E^T R_y(-(q_2+\\theta_3)) R_z(-q_1) r_c K = R_x(q_4)
+        R_y(q_5 + \\psi_5) R_x(q_6)`.  At the wrist singularity (|sin β| < WRIST_SINGULAR_SIN) only
+        q4 ± q6 is determined: q4 is the reference ``ref[:, 3]`` and both roots coincide.
+        """
+        g = self.geometry
         h = r_c @ g.orientation_const  # (N, 3, 3)
         cq, sq = c1[:, :, None], s1[:, :, None]
         z0 = cq * h[:, None, 0, :] + sq * h[:, None, 1, :]  # (N, 2, 3)  row 0 of Rz(-q1) h
@@ -199,7 +246,6 @@ class AnalyticIk:
             c4, s4 = -m20 / r4, m10 / r4
         q5a, q5b = beta - g.psi5, -beta - g.psi5
         if singular.any():
-            # only q4 + q6 (beta = 0) or q6 - q4 (beta = pi) is determined: q4 from the reference
             ref4 = np.broadcast_to(ref[:, 3][:, None, None], q4a.shape)
             q4a = np.where(singular, ref4, q4a)
             c4, s4 = np.where(singular, np.cos(ref4), c4), np.where(singular, np.sin(ref4), s4)
@@ -211,23 +257,14 @@ class AnalyticIk:
             q4b = np.where(singular, q4a, q4b)
             q6b = np.where(singular, q6a, q6b)
             q5b = np.where(singular, q5a, q5b)
-        out = np.empty((n, 2, 2, 2, 6))
-        out[..., 0] = q1[:, :, None, None]
-        out[..., 1] = q2[..., None]
-        out[..., 2] = (g.axis3_sign * theta3)[..., None]
-        out[..., 0, 3], out[..., 1, 3] = q4a, q4b
-        out[..., 0, 4], out[..., 1, 4] = q5a, q5b
-        out[..., 0, 5], out[..., 1, 5] = q6a, q6b
-        exists13 = ~bad1[:, None] & ~bad3  # (N, 2): this shoulder root has elbow roots
-        out = out.reshape(n, 8, 6)
-        if not exists13.all():
-            out[~np.repeat(exists13, 4, axis=1)] = np.nan
-        # distance of the wrist centre from its reachable set (0 if some branch exists)
+        return (q4a, q5a, q6a), (q4b, q5b, q6b)
+
+    def _reach_distance(self, reach2, exists13, bad1, rho):
+        """Distance (N,) m of the wrist centre from its reachable set, 0 where some branch exists."""
         reach = np.sqrt(reach2)
         dist3 = np.where(reach > self._outer, reach - self._outer, self._inner - reach).min(axis=1)
         none = ~exists13.any(axis=1)
-        distance = np.where(none, np.where(bad1, abs(c_lat) - rho, dist3), 0.0)
-        return out, distance
+        return np.where(none, np.where(bad1, abs(self.geometry.wrist_zero[1]) - rho, dist3), 0.0)
 
     def _mx(self, rows, i, k):
         """Entry (i, k) of E^T rows, skipping the zero entries of E (E is often a signed permutation)."""
@@ -463,31 +500,10 @@ class AnalyticIk:
         return best
 
     def _branches_scalar(self, pose, ref1, ref4):
-        """Raw branch solutions, list of 8 lists of 6 floats (NaN where none), plain floats."""
+        """Raw branch solutions, list of 8 lists of 6 floats (NaN where none): :meth:`_branches` in floats."""
         (c_lat, a2x, a2z, p23x, p23z, w3x, w3z, s3sign, psi3, psi5, k3_offset, rho3) = self._f_consts
-        t = pose.tolist()
-        r = self._f_rbc  # rot_bc^T, rows
-        d0, d1, d2 = self._f_d
-        ob = self._f_obc
-        t0, t1, t2 = t[0], t[1], t[2]
-        px = t0[3] + t0[0] * d0 + t0[1] * d1 + t0[2] * d2 - ob[0]
-        py = t1[3] + t1[0] * d0 + t1[1] * d1 + t1[2] * d2 - ob[1]
-        pz = t2[3] + t2[0] * d0 + t2[1] * d1 + t2[2] * d2 - ob[2]
-        wx = r[0][0] * px + r[0][1] * py + r[0][2] * pz
-        wy = r[1][0] * px + r[1][1] * py + r[1][2] * pz
-        wz = r[2][0] * px + r[2][1] * py + r[2][2] * pz
-        # h = rot_bc^T R K ; only the products with K are needed
-        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self._f_k
-        if self._canon_identity:
-            rc = (t0, t1, t2)
-        else:
-            rc = [[r[i][0] * t0[k] + r[i][1] * t1[k] + r[i][2] * t2[k] for k in range(3)] for i in range(3)]
-        h0, h1, h2 = [
-            (a * k00 + b * k10 + c * k20, a * k01 + b * k11 + c * k21, a * k02 + b * k12 + c * k22)
-            for a, b, c in ((row[0], row[1], row[2]) for row in rc)
-        ]
-        nan6 = [math.nan] * 6
-        out = [nan6] * 8
+        (wx, wy, wz), (h0, h1, h2) = self._canonical_target_scalar(pose)
+        out = [[math.nan] * 6] * 8
         rho = math.hypot(wx, wy)
         if rho < STRUCTURE_TOLERANCE:
             phi, ratio1 = ref1 - 0.5 * math.pi, 0.0
@@ -551,3 +567,27 @@ class AnalyticIk:
                 out[b] = [q1, q2, q3, q4a, q5a, q6a]
                 out[b + 1] = [q1, q2, q3, q4b, q5b, q6b]
         return out
+
+    def _canonical_target_scalar(self, pose):
+        """Wrist centre (wx, wy, wz) m and rows of :math:`h = R_{bc}^T R K`: :meth:`_canonical_target` in floats."""
+        t = pose.tolist()
+        r = self._f_rbc  # rot_bc^T, rows
+        d0, d1, d2 = self._f_d
+        ob = self._f_obc
+        t0, t1, t2 = t[0], t[1], t[2]
+        px = t0[3] + t0[0] * d0 + t0[1] * d1 + t0[2] * d2 - ob[0]
+        py = t1[3] + t1[0] * d0 + t1[1] * d1 + t1[2] * d2 - ob[1]
+        pz = t2[3] + t2[0] * d0 + t2[1] * d1 + t2[2] * d2 - ob[2]
+        wx = r[0][0] * px + r[0][1] * py + r[0][2] * pz
+        wy = r[1][0] * px + r[1][1] * py + r[1][2] * pz
+        wz = r[2][0] * px + r[2][1] * py + r[2][2] * pz
+        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self._f_k
+        if self._canon_identity:
+            rc = (t0, t1, t2)
+        else:
+            rc = [[r[i][0] * t0[k] + r[i][1] * t1[k] + r[i][2] * t2[k] for k in range(3)] for i in range(3)]
+        h = [
+            (a * k00 + b * k10 + c * k20, a * k01 + b * k11 + c * k21, a * k02 + b * k12 + c * k22)
+            for a, b, c in ((row[0], row[1], row[2]) for row in rc)
+        ]
+        return (wx, wy, wz), h
