@@ -393,32 +393,91 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
     PathUnreachable, BranchChange, PathJointLimit, SingularPath, JointJump, DeviationNotMet, PathInCollision
         Each message names the waypoint index (and the joint, the value and the bound where applicable).
     """
-    q_start = model.check_configuration(q_start, "q_start")
+    q_start = _check_start(model, cartesian_path, q_start)
+    threshold = (options.min_manipulability if options.min_manipulability is not None
+                 else MIN_MANIPULABILITY_RATIO * model.derived.reference_manipulability)
+    ik = _IkAlongPath(model, q_start, options.ik)
     poses0 = cartesian_path.poses
-    dp, dr = pose_errors(fk(model, q_start)[None], poses0[:1])
+    index = np.arange(len(poses0))
+    Q = _solve_waypoints(model, ik, poses0, q_start, index, threshold)
+    w = _check_waypoints(model, Q, poses0, index, threshold, options.jump_factor)
+    refined = _refine(model, cartesian_path, ik, Q, options)
+    text_labels = _Labels(refined.labels)
+    if refined.inserted:
+        w = _check_waypoints(model, refined.Q, refined.poses, text_labels, threshold, options.jump_factor)
+    if scene is not None:
+        _check_collisions(scene, refined.Q, text_labels, options.collision_resolution)
+    u = refined.u
+    return JointPath(
+        kind=cartesian_path.kind, joint_names=tuple(model.joint_names), positions=refined.Q, poses=refined.poses,
+        u=u, s=u * cartesian_path.length, angle=u * cartesian_path.rotation, length=float(cartesian_path.length),
+        rotation=float(cartesian_path.rotation), branch=ik.branch,
+        max_position_deviation=float(refined.dev_p.max(initial=0.0)),
+        max_orientation_deviation=float(refined.dev_r.max(initial=0.0)),
+        min_manipulability=float(w.min()), inserted=refined.inserted)
+
+
+def _check_start(model, cartesian_path, q_start):
+    """q_start (n,) rad, checked: within the limits and ``fk(q_start)`` on the path's first pose.
+
+    Raises InvalidInput when the start pose differs by more than START_POSE_TOLERANCE (m / rad).
+    """
+    q_start = model.check_configuration(q_start, "q_start")
+    dp, dr = pose_errors(fk(model, q_start)[None], cartesian_path.poses[:1])
     if dp[0] > START_POSE_TOLERANCE or dr[0] > START_POSE_TOLERANCE:
         raise InvalidInput(f"the path starts {dp[0]:.3g} m / {dr[0]:.3g} rad away from fk(q_start) "
                            f"(limit {START_POSE_TOLERANCE:g} m / rad)")
     _check_limits(model, q_start[None], ["start"])
-    threshold = (options.min_manipulability if options.min_manipulability is not None
-                 else MIN_MANIPULABILITY_RATIO * model.derived.reference_manipulability)
-    ik = _IkAlongPath(model, q_start, options.ik)
-    index = np.arange(len(poses0))
+    return q_start
+
+
+def _solve_waypoints(model, ik, poses, q_start, index, threshold):
+    """Joint waypoints (K, n) rad of every path pose, clipped onto the limits (module docstring, steps 1-2).
+
+    A path that runs into a singularity loses its branch there: when IK fails, the waypoints
+    solved before the failure are checked for a singularity first (SingularPath), then the IK
+    failure is raised.
+    """
     try:
-        Q = np.vstack([q_start, ik.solve(poses0[1:], q_start, index[1:])])
+        Q = np.vstack([q_start, ik.solve(poses[1:], q_start, index[1:])])
     except (BranchChange, PathUnreachable, PathJointLimit) as failure:
-        # a path that runs into a singularity loses its branch there: report the singularity first
         solved = np.vstack([q_start] + [np.asarray(failure.solved, float).reshape(-1, len(q_start))])
         _check_singular(model, solved, index, threshold, _manipulability(jacobian_batch(model, solved)))
         raise
-    Q = _check_limits(model, Q, index)
+    return _check_limits(model, Q, index)
+
+
+def _check_waypoints(model, Q, poses, labels, threshold, jump_factor):
+    """Singularity and joint-jump checks of the waypoints Q (module docstring, steps 3-4): manipulability (K,)."""
     jac = jacobian_batch(model, Q)
     w = _manipulability(jac)
-    _check_singular(model, Q, index, threshold, w)
-    _check_jumps(model, Q, poses0, index, options.jump_factor, jac)
+    _check_singular(model, Q, labels, threshold, w)
+    _check_jumps(model, Q, poses, labels, jump_factor, jac)
+    return w
 
-    u, poses, inserted = cartesian_path.u.copy(), poses0.copy(), 0
-    labels = index.astype(float)  # waypoint labels: inserted points get fractional labels i + t
+
+@dataclass(frozen=True)
+class _RefinedPath:
+    """Waypoints after refinement: Q (K, n) rad, u (K,), ideal poses (K, 4, 4), labels (K,) (inserted
+    points i + t), the number inserted, and the last midpoint deviations dev_p (m) and dev_r (rad)."""
+
+    Q: np.ndarray
+    u: np.ndarray
+    poses: np.ndarray
+    labels: np.ndarray
+    inserted: int
+    dev_p: np.ndarray
+    dev_r: np.ndarray
+
+
+def _refine(model, cartesian_path, ik, Q, options):
+    """Insert the ideal midpoint of every segment whose TCP deviation exceeds the tolerance (step 5).
+
+    Repeated until every midpoint ``fk((q_i + q_{i+1}) / 2)`` meets ``options.position_tolerance`` (m)
+    and ``orientation_tolerance`` (rad); DeviationNotMet after ``max_subdivision_depth`` halvings.
+    """
+    u, poses, inserted = cartesian_path.u.copy(), cartesian_path.poses.copy(), 0
+    labels = np.arange(len(poses)).astype(float)
     for depth in range(options.max_subdivision_depth + 1):
         q_mid = 0.5 * (Q[:-1] + Q[1:])
         u_mid = 0.5 * (u[:-1] + u[1:])
@@ -442,20 +501,7 @@ def joint_path(model, cartesian_path, q_start, scene=None, options=JointPathOpti
         poses = np.insert(poses, at, ideal[bad], axis=0)
         labels = np.insert(labels, at, mid_labels)
         inserted += bad.size
-    text_labels = _Labels(labels)
-    if inserted:
-        jac = jacobian_batch(model, Q)
-        w = _manipulability(jac)
-        _check_singular(model, Q, text_labels, threshold, w)
-        _check_jumps(model, Q, poses, text_labels, options.jump_factor, jac)
-    if scene is not None:
-        _check_collisions(scene, Q, text_labels, options.collision_resolution)
-    return JointPath(
-        kind=cartesian_path.kind, joint_names=tuple(model.joint_names), positions=Q, poses=poses, u=u,
-        s=u * cartesian_path.length, angle=u * cartesian_path.rotation, length=float(cartesian_path.length),
-        rotation=float(cartesian_path.rotation), branch=ik.branch,
-        max_position_deviation=float(dev_p.max(initial=0.0)), max_orientation_deviation=float(dev_r.max(initial=0.0)),
-        min_manipulability=float(w.min()), inserted=inserted)
+    return _RefinedPath(Q, u, poses, labels, inserted, dev_p, dev_r)
 
 
 def _check_collisions(scene, Q, labels, resolution):
