@@ -328,34 +328,45 @@ def circle_about_centre(p_start, centre, p_goal=None, axis=None, angle=None):
         raise CoincidentPoints(
             f"CIRC start {p_start.tolist()} and centre {centre.tolist()} coincide: radius {radius:.3g} m "
             f"< {COINCIDENT_TOLERANCE:g} m")
-    r_start = p_start - centre
     if p_goal is not None:
         if axis is not None or angle is not None:
             raise InvalidInput("CIRC by centre takes either a goal point or an axis and an angle, not both")
-        p_goal = _check_point("goal", p_goal)
-        r_goal = p_goal - centre
-        goal_radius = float(np.linalg.norm(r_goal))
-        if abs(goal_radius - radius) > CENTRE_DISTANCE_TOLERANCE:
-            raise CentreNotEquidistant(
-                f"CIRC centre {centre.tolist()} is not equidistant from start and goal: |start - centre| = "
-                f"{radius:.9g} m, |goal - centre| = {goal_radius:.9g} m, difference "
-                f"{abs(goal_radius - radius):.3g} m > {CENTRE_DISTANCE_TOLERANCE:g} m")
-        w = np.cross(r_start, r_goal)
-        if np.linalg.norm(p_goal - p_start) < COINCIDENT_TOLERANCE:
-            raise AmbiguousCircle(
-                f"CIRC by centre with goal {p_goal.tolist()} = start {p_start.tolist()} is ambiguous: the plane "
-                f"and sense of the full circle are undefined; give an axis and an angle")
-        if np.linalg.norm(w) < COLLINEAR_TOLERANCE:
-            raise AmbiguousCircle(
-                f"CIRC start {p_start.tolist()}, centre {centre.tolist()} and goal {p_goal.tolist()} are "
-                f"collinear (|(start - centre) x (goal - centre)| = {np.linalg.norm(w):.3g} m^2 < "
-                f"{COLLINEAR_TOLERANCE:g} m^2): a half circle by centre has no defined plane; give an interim point")
-        normal = w / np.linalg.norm(w)
-        return CircularArc(centre, radius, _arc_frame(centre, p_start, normal), _ccw_angle(r_start, r_goal, normal))
+        return _shorter_arc_to_goal(p_start, centre, radius, _check_point("goal", p_goal))
     if axis is None or angle is None:
         raise InvalidInput("CIRC by centre needs a goal point, or an axis and an angle")
-    axis = _check_point("axis", axis)
-    angle = float(angle)
+    return _arc_by_axis_angle(p_start, centre, radius, _check_point("axis", axis), float(angle))
+
+
+def _shorter_arc_to_goal(p_start, centre, radius, p_goal):
+    """Centre mode of :func:`circle_about_centre`: the shorter arc (< π) from p_start to p_goal (m) about centre.
+
+    Raises CentreNotEquidistant or AmbiguousCircle (goal = start, or goal diametrically opposite).
+    """
+    r_start, r_goal = p_start - centre, p_goal - centre
+    goal_radius = float(np.linalg.norm(r_goal))
+    if abs(goal_radius - radius) > CENTRE_DISTANCE_TOLERANCE:
+        raise CentreNotEquidistant(
+            f"CIRC centre {centre.tolist()} is not equidistant from start and goal: |start - centre| = "
+            f"{radius:.9g} m, |goal - centre| = {goal_radius:.9g} m, difference "
+            f"{abs(goal_radius - radius):.3g} m > {CENTRE_DISTANCE_TOLERANCE:g} m")
+    w = np.cross(r_start, r_goal)
+    if np.linalg.norm(p_goal - p_start) < COINCIDENT_TOLERANCE:
+        raise AmbiguousCircle(
+            f"CIRC by centre with goal {p_goal.tolist()} = start {p_start.tolist()} is ambiguous: the plane "
+            f"and sense of the full circle are undefined; give an axis and an angle")
+    if np.linalg.norm(w) < COLLINEAR_TOLERANCE:
+        raise AmbiguousCircle(
+            f"CIRC start {p_start.tolist()}, centre {centre.tolist()} and goal {p_goal.tolist()} are "
+            f"collinear (|(start - centre) x (goal - centre)| = {np.linalg.norm(w):.3g} m^2 < "
+            f"{COLLINEAR_TOLERANCE:g} m^2): a half circle by centre has no defined plane; give an interim point")
+    normal = w / np.linalg.norm(w)
+    return CircularArc(centre, radius, _arc_frame(centre, p_start, normal), _ccw_angle(r_start, r_goal, normal))
+
+
+def _arc_by_axis_angle(p_start, centre, radius, axis, angle):
+    """Angle mode of :func:`circle_about_centre`: p_start (m) turned by ``angle`` (rad, 0 < |angle| <= 2π)
+    about ``axis`` through centre; the axis must be perpendicular to the radius (InvalidInput)."""
+    r_start = p_start - centre
     if not np.isfinite(angle) or abs(angle) < ROTATION_TOLERANCE or abs(angle) > FULL_CIRCLE + ROTATION_TOLERANCE:
         raise InvalidInput(f"CIRC angle must be finite with 0 < |angle| <= 2π rad, got {angle}")
     axis_norm = np.linalg.norm(axis)
@@ -543,28 +554,7 @@ def arc_waypoints(base_M_start, base_M_goal=None, max_step=None, *, interim=None
         base_M_goal = _check_pose("goal pose", base_M_goal)
     step = _linear_step(max_step, velocity, period)
     max_angle_step = _check_positive("max_angle_step", max_angle_step, "rad")
-    if (interim is None) == (centre is None):
-        raise InvalidInput("CIRC needs exactly one of an interim point or a centre point")
-    p_start = base_M_start[:3, 3]
-    if interim is not None:
-        if axis is not None or angle is not None:
-            raise InvalidInput("CIRC with an interim point takes no axis or angle")
-        if base_M_goal is None:
-            raise InvalidInput("CIRC with an interim point needs a goal pose")
-        arc = circle_through(p_start, interim, base_M_goal[:3, 3])
-    elif angle is None and axis is None:
-        if base_M_goal is None:
-            raise InvalidInput("CIRC by centre needs a goal pose, or an axis and an angle")
-        arc = circle_about_centre(p_start, centre, p_goal=base_M_goal[:3, 3])
-    else:
-        arc = circle_about_centre(p_start, centre, axis=axis, angle=angle)
-        if base_M_goal is not None:
-            end = arc.position_at(1.0)[0]
-            miss = float(np.linalg.norm(base_M_goal[:3, 3] - end))
-            if miss > CENTRE_DISTANCE_TOLERANCE:
-                raise InvalidInput(
-                    f"CIRC goal position {base_M_goal[:3, 3].tolist()} is not the end {end.tolist()} of the arc "
-                    f"of angle {angle} rad: distance {miss:.3g} m > {CENTRE_DISTANCE_TOLERANCE:g} m")
+    arc = _requested_arc(base_M_start, base_M_goal, interim, centre, axis, angle)
     base_R_goal = base_M_start[:3, :3] if base_M_goal is None else base_M_goal[:3, :3]
     slerp = OrientationSlerp.between(base_M_start[:3, :3], base_R_goal)
     n_segments = max(segment_count(arc.angle, step / arc.radius), segment_count(slerp.angle, max_angle_step))
@@ -576,3 +566,32 @@ def arc_waypoints(base_M_start, base_M_goal=None, max_step=None, *, interim=None
     if interim is not None:
         path.poses[-1, :3, 3] = base_M_goal[:3, 3]
     return path
+
+
+def _requested_arc(base_M_start, base_M_goal, interim, centre, axis, angle):
+    """The CircularArc of the mode :func:`arc_waypoints` was given (interim / centre + goal / centre + axis, angle).
+
+    In angle mode a given goal pose must sit at the arc end, within CENTRE_DISTANCE_TOLERANCE (m).
+    """
+    if (interim is None) == (centre is None):
+        raise InvalidInput("CIRC needs exactly one of an interim point or a centre point")
+    p_start = base_M_start[:3, 3]
+    if interim is not None:
+        if axis is not None or angle is not None:
+            raise InvalidInput("CIRC with an interim point takes no axis or angle")
+        if base_M_goal is None:
+            raise InvalidInput("CIRC with an interim point needs a goal pose")
+        return circle_through(p_start, interim, base_M_goal[:3, 3])
+    if angle is None and axis is None:
+        if base_M_goal is None:
+            raise InvalidInput("CIRC by centre needs a goal pose, or an axis and an angle")
+        return circle_about_centre(p_start, centre, p_goal=base_M_goal[:3, 3])
+    arc = circle_about_centre(p_start, centre, axis=axis, angle=angle)
+    if base_M_goal is not None:
+        end = arc.position_at(1.0)[0]
+        miss = float(np.linalg.norm(base_M_goal[:3, 3] - end))
+        if miss > CENTRE_DISTANCE_TOLERANCE:
+            raise InvalidInput(
+                f"CIRC goal position {base_M_goal[:3, 3].tolist()} is not the end {end.tolist()} of the arc "
+                f"of angle {angle} rad: distance {miss:.3g} m > {CENTRE_DISTANCE_TOLERANCE:g} m")
+    return arc
