@@ -185,6 +185,19 @@ def unwrap_into_limits(q, q_reference, lower, upper, tolerance=LIMIT_TOLERANCE):
     return np.clip(cand[np.arange(len(cand)), np.argmin(dist, axis=1)], lower, upper)
 
 
+def _check_planner_request(planner, time_limit, q_goal, base_M_goal):
+    """The time limit (s) as a float; InvalidInput for an unknown planner, a limit <= 0 or not finite,
+    or not exactly one of a joint goal and a pose goal."""
+    if planner not in PLANNERS:
+        raise InvalidInput(f"planner '{planner}' is not one of {sorted(PLANNERS)}")
+    time_limit = float(time_limit)
+    if not np.isfinite(time_limit) or time_limit <= 0:
+        raise InvalidInput(f"time_limit must be a finite value > 0 s, got {time_limit}")
+    if (q_goal is None) == (base_M_goal is None):
+        raise InvalidInput("plan needs exactly one goal: joint values q_goal or a pose base_M_goal")
+    return time_limit
+
+
 class _BatchedMotionValidator(ob.MotionValidator):
     """OMPL motion validator that checks a whole segment with one batched collision query."""
 
@@ -326,21 +339,8 @@ class OmplPlanner:
             Unknown planner name, non-positive time limit, both or neither goal.
         """
         t_begin = time.perf_counter()
-        if planner not in PLANNERS:
-            raise InvalidInput(f"planner '{planner}' is not one of {sorted(PLANNERS)}")
-        time_limit = float(time_limit)
-        if not np.isfinite(time_limit) or time_limit <= 0:
-            raise InvalidInput(f"time_limit must be a finite value > 0 s, got {time_limit}")
-        if (q_goal is None) == (base_M_goal is None):
-            raise InvalidInput("plan needs exactly one goal: joint values q_goal or a pose base_M_goal")
-        q_start = self._check_limits("start joint", q_start, StartOutOfLimits)
-        self._check_free("start configuration", q_start, StartInCollision)
-        branch = None
-        if q_goal is not None:
-            q_goal = self._check_limits("goal joint", q_goal, GoalOutOfLimits)
-            self._check_free("goal configuration", q_goal, GoalInCollision)
-        else:
-            q_goal, branch = self.goal_from_pose(base_M_goal, q_start)
+        time_limit = _check_planner_request(planner, time_limit, q_goal, base_M_goal)
+        q_start, q_goal, branch = self._checked_start_and_goal(q_start, q_goal, base_M_goal)
         fine = self.scene.motion_resolution * FINAL_CHECK_FACTOR
         if allow_straight and self.scene.check_motion(q_start, q_goal, fine).valid:
             path = np.stack([q_start, q_goal])
@@ -355,6 +355,20 @@ class OmplPlanner:
                                       is_simplified, fine, branch)
         raise SimplifiedPathInCollision(
             f"{planner} path failed the final collision re-check at {fine:g} rad (simplified and raw)")
+
+    def _checked_start_and_goal(self, q_start, q_goal, base_M_goal):
+        """Start and goal (n,) rad within the limits and free, and the goal's analytic branch (None for a joint goal).
+
+        Raises StartOutOfLimits, StartInCollision, GoalOutOfLimits, GoalInCollision, UnreachablePose.
+        """
+        q_start = self._check_limits("start joint", q_start, StartOutOfLimits)
+        self._check_free("start configuration", q_start, StartInCollision)
+        if q_goal is None:
+            q_goal, branch = self.goal_from_pose(base_M_goal, q_start)
+            return q_start, q_goal, branch
+        q_goal = self._check_limits("goal joint", q_goal, GoalOutOfLimits)
+        self._check_free("goal configuration", q_goal, GoalInCollision)
+        return q_start, q_goal, None
 
     def _solve(self, q_start, q_goal, planner_name, time_limit, simplify, simplify_time):
         n = len(q_start)
