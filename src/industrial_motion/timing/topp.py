@@ -93,19 +93,8 @@ def _backward_pass(rows, delta, x_end, x_end_cap, previous=None, changed_upto=No
     interval whose rows changed since), the sets after ``changed_upto`` are reused."""
     n_int = delta.shape[0]
     stop = n_int if previous is None or x_end > 0.0 else min(int(changed_upto), n_int)
-    two_delta = 2.0 * delta[:stop]
     mono_offsets, (mono_p, mono_r0, mono_ic) = _monotone_reach_caps(rows, delta, stop)
-    c = 1.0 - two_delta[:, None] * rows.beta_lo[:stop]
-    alpha = rows.alpha[:stop]
-    ok = np.isfinite(alpha) & (c > PIVOT_EPS)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ic = 1.0 / c
-        d = -two_delta[:, None] * alpha
-    # rows where 1 - 2Δβ ≤ 0 give lower bounds on x that are ≤ 0 (alpha ≤ 0): no constraint
-    k_next_max = np.minimum(np.append(rows.x_cap[1:], min(x_end, x_end_cap))[:stop], ENVELOPE_X_MAX)
-    with np.errstate(invalid="ignore"):
-        keep = envelope_mask(d * ic, (k_next_max[:, None] + d) * ic, ok)
-    offsets, (d_flat, ic_flat) = flat_rows(keep, d, ic)
+    offsets, (d_flat, ic_flat) = _braking_rows(rows, delta, stop, min(x_end, x_end_cap))
     x_cap = rows.x_cap.tolist()
     if stop < n_int:
         k_hi = previous.tolist()
@@ -133,26 +122,65 @@ def _backward_pass(rows, delta, x_end, x_end_cap, previous=None, changed_upto=No
         k = best
         k_hi[i] = k
     k_hi = np.array(k_hi)
-    k_lo = np.zeros(n_int + 1)
     if x_end > 0.0:
-        k_lo[n_int] = x_end
-        # upper rows: x + 2Δ(γ - β x) ≥ K_lo  →  (1 - 2Δβ) x ≥ K_lo - 2Δγ
-        for i in range(n_int - 1, -1, -1):
-            need = np.isfinite(rows.gamma[i])
-            cu = 1.0 - two_delta[i] * rows.beta_up[i][need]
-            rhs = k_lo[i + 1] - two_delta[i] * rows.gamma[i][need]
-            lo = 0.0
-            for cc, rr in zip(cu.tolist(), rhs.tolist()):
-                if cc > PIVOT_EPS:
-                    lo = max(lo, rr / cc)
-                elif cc < -PIVOT_EPS:
-                    k_hi[i] = min(k_hi[i], rr / cc)
-                elif rr > 0.0:
-                    lo = np.inf
-            k_lo[i] = lo
-            if lo <= 0.0:
-                break
+        k_lo = _lower_controllable_bounds(rows, delta, x_end, k_hi)  # may lower k_hi
+    else:
+        k_lo = np.zeros(n_int + 1)
     return k_hi, k_lo
+
+
+def _braking_rows(rows, delta, stop, k_end):
+    """The lower rows of intervals ``< stop`` that can bind the backward pass, as flat lists.
+
+    Row k of interval i bounds ``x ≤ (K_{i+1} + d_k) / c_k`` with ``c_k = 1 - 2Δβ_k`` and
+    ``d_k = -2Δα_k``; rows with ``c_k ≤ PIVOT_EPS`` give lower bounds on x that are ≤ 0 (α ≤ 0): no
+    constraint.  Rows that no ``K_{i+1}`` in ``[0, min(x_cap_{i+1}, ENVELOPE_X_MAX)]`` lets bind are
+    dropped (:func:`~industrial_motion.timing.grid.envelope_mask`); ``k_end`` (rad²/s²) is the
+    capped end ṡ² that bounds ``K_N``.
+
+    Returns offsets (stop + 1,) (rows of interval i at ``offsets[i]:offsets[i+1]``) and the flat
+    lists (d_k, 1 / c_k).
+    """
+    two_delta = 2.0 * delta[:stop]
+    c = 1.0 - two_delta[:, None] * rows.beta_lo[:stop]
+    alpha = rows.alpha[:stop]
+    ok = np.isfinite(alpha) & (c > PIVOT_EPS)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ic = 1.0 / c
+        d = -two_delta[:, None] * alpha
+    k_next_max = np.minimum(np.append(rows.x_cap[1:], k_end)[:stop], ENVELOPE_X_MAX)
+    with np.errstate(invalid="ignore"):
+        keep = envelope_mask(d * ic, (k_next_max[:, None] + d) * ic, ok)
+    return flat_rows(keep, d, ic)
+
+
+def _lower_controllable_bounds(rows, delta, x_end, k_hi):
+    """Lower bounds K_lo (N+1,) of the controllable sets for an end ṡ² ``x_end`` > 0 (rad²/s²).
+
+    From the upper rows: ``x + 2Δ(γ - βx) ≥ K_lo_{i+1}``, i.e. ``(1 - 2Δβ) x ≥ K_lo_{i+1} - 2Δγ``;
+    a row with ``1 - 2Δβ < 0`` bounds x from above instead and lowers ``k_hi`` (modified in place).
+    The pass stops at the first grid point whose lower bound is 0.
+    """
+    n_int = delta.shape[0]
+    two_delta = 2.0 * delta
+    k_lo = np.zeros(n_int + 1)
+    k_lo[n_int] = x_end
+    for i in range(n_int - 1, -1, -1):
+        need = np.isfinite(rows.gamma[i])
+        cu = 1.0 - two_delta[i] * rows.beta_up[i][need]
+        rhs = k_lo[i + 1] - two_delta[i] * rows.gamma[i][need]
+        lo = 0.0
+        for cc, rr in zip(cu.tolist(), rhs.tolist()):
+            if cc > PIVOT_EPS:
+                lo = max(lo, rr / cc)
+            elif cc < -PIVOT_EPS:
+                k_hi[i] = min(k_hi[i], rr / cc)
+            elif rr > 0.0:
+                lo = np.inf
+        k_lo[i] = lo
+        if lo <= 0.0:
+            break
+    return k_lo
 
 
 def _monotone_reach_caps(rows, delta, stop):
