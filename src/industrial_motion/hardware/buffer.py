@@ -122,6 +122,23 @@ class SetpointBuffer:
         InvalidInput
             Wrong shape, NaN/inf values or a negative cycle; or the buffer is halted.
         """
+        pos, vel, first_cycle = self._checked_chunk(positions, velocities, first_cycle)
+        ids = np.full(pos.shape[0], int(trajectory_id), dtype=np.uint64)
+        with self._lock:
+            if self._halted:
+                raise InvalidInput(f"SetpointChunk trajectory_id {int(trajectory_id)} refused: the hardware stopped "
+                                   "on a fault and holds until it is reset")
+            self._note_delivery(first_cycle, int(trajectory_id))
+            first_cycle = self._place(first_cycle, pos[0])
+            self._replace_from(first_cycle, pos, vel, ids)
+            self._stop = None
+            self._underrun = False
+
+    def _checked_chunk(self, positions, velocities, first_cycle):
+        """Positions (M, n) rad, velocities (M, n) rad/s (NaN when omitted) and first_cycle as int.
+
+        Raises InvalidInput naming the field: wrong shape, NaN/inf, or a negative cycle.
+        """
         n = len(self.joint_names)
         pos = np.array(positions, dtype=float, ndmin=2)
         if pos.ndim != 2 or pos.shape[1] != n:
@@ -139,39 +156,33 @@ class SetpointBuffer:
         first_cycle = int(first_cycle)
         if first_cycle < 0:
             raise InvalidInput(f"SetpointChunk first_cycle {first_cycle} must be >= 0")
-        ids = np.full(pos.shape[0], int(trajectory_id), dtype=np.uint64)
-        with self._lock:
-            if self._halted:
-                raise InvalidInput(f"SetpointChunk trajectory_id {int(trajectory_id)} refused: the hardware stopped "
-                                   "on a fault and holds until it is reset")
-            self._note_delivery(first_cycle, int(trajectory_id))
-            first_cycle = self._place(first_cycle, pos[0])
-            # Drop rows already played, then the rows at or after first_cycle.
-            played = 0 if self._last is None else self._last.cycle + 1 - self._first
-            keep_from = min(max(played, 0), len(self._pos))
-            keep_to = min(max(first_cycle - self._first, keep_from), len(self._pos))
-            old_pos, old_vel, old_ids = (self._pos[keep_from:keep_to], self._vel[keep_from:keep_to],
-                                         self._ids[keep_from:keep_to])
-            if len(old_pos) and self._first + keep_to == first_cycle:
-                self._first += keep_from
-                self._pos = np.concatenate([old_pos, pos])
-                self._vel = np.concatenate([old_vel, vel])
-                self._ids = np.concatenate([old_ids, ids])
-            else:
-                # Nothing kept contiguous with the chunk: a gap before first_cycle plays as dry.
-                if len(old_pos) and self._first + keep_to < first_cycle:
-                    # Rows before the gap stay; the chunk after the gap is kept with a NaN gap.
-                    gap = first_cycle - (self._first + keep_to)
-                    nan = np.full((gap, n), np.nan)
-                    self._first += keep_from
-                    self._pos = np.concatenate([old_pos, nan, pos])
-                    self._vel = np.concatenate([old_vel, nan, vel])
-                    self._ids = np.concatenate([old_ids, np.zeros(gap, dtype=np.uint64), ids])
-                else:
-                    self._first = first_cycle
-                    self._pos, self._vel, self._ids = pos, vel, ids
-            self._stop = None
-            self._underrun = False
+        return pos, vel, first_cycle
+
+    def _replace_from(self, first_cycle, pos, vel, ids):
+        """The replacement rule (lock held): rows already played are dropped, every row at or after
+        ``first_cycle`` is replaced by the chunk; a gap between the kept rows and the chunk plays as dry (NaN)."""
+        n = len(self.joint_names)
+        played = 0 if self._last is None else self._last.cycle + 1 - self._first
+        keep_from = min(max(played, 0), len(self._pos))
+        keep_to = min(max(first_cycle - self._first, keep_from), len(self._pos))
+        old_pos, old_vel, old_ids = (self._pos[keep_from:keep_to], self._vel[keep_from:keep_to],
+                                     self._ids[keep_from:keep_to])
+        if len(old_pos) and self._first + keep_to == first_cycle:
+            self._first += keep_from
+            self._pos = np.concatenate([old_pos, pos])
+            self._vel = np.concatenate([old_vel, vel])
+            self._ids = np.concatenate([old_ids, ids])
+        elif len(old_pos) and self._first + keep_to < first_cycle:
+            # Rows before the gap stay; the chunk after the gap is kept with a NaN gap.
+            gap = first_cycle - (self._first + keep_to)
+            nan = np.full((gap, n), np.nan)
+            self._first += keep_from
+            self._pos = np.concatenate([old_pos, nan, pos])
+            self._vel = np.concatenate([old_vel, nan, vel])
+            self._ids = np.concatenate([old_ids, np.zeros(gap, dtype=np.uint64), ids])
+        else:
+            self._first = first_cycle
+            self._pos, self._vel, self._ids = pos, vel, ids
 
     def _note_delivery(self, first_cycle, trajectory_id):
         """Delivery margin and requested start of a chunk (lock held; id 0 = hold, not counted)."""
