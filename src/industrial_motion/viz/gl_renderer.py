@@ -283,40 +283,9 @@ class OffscreenRenderer:
                 n_tri = self._upload(tri_p, tri_n, tri_c)
             use_shadows = bool(style.shadows and n_opaque > n_floor)
             if use_shadows:
-                self._ensure_shadow_map()
-                GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._shadow[0])
-                GL.glViewport(0, 0, SHADOW_MAP_SIZE, SHADOW_MAP_SIZE)
-                GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
-                GL.glEnable(GL.GL_DEPTH_TEST)
-                GL.glUseProgram(self._depth_program)
-                GL.glUniformMatrix4fv(GL.glGetUniformLocation(self._depth_program, "light_view_proj"),
-                                      1, GL.GL_TRUE, light_vp)
-                GL.glBindVertexArray(self._vao)
-                GL.glDrawArrays(GL.GL_TRIANGLES, n_floor, n_opaque - n_floor)  # opaque casters only
-
-            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._msaa_fbo)
-            GL.glViewport(0, 0, w, h)
-            bg = np.asarray(style.background, dtype=float) / 255.0
-            GL.glClearColor(bg[0], bg[1], bg[2], 1.0)
-            GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
-            GL.glEnable(GL.GL_DEPTH_TEST)
-            GL.glEnable(GL.GL_MULTISAMPLE)
-            GL.glEnable(GL.GL_BLEND)
-            GL.glBlendFunc(GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA)
-            prog = self._program
-            GL.glUseProgram(prog)
-            loc = lambda name: GL.glGetUniformLocation(prog, name)  # noqa: E731
-            GL.glUniformMatrix4fv(loc("view_proj"), 1, GL.GL_TRUE, view_proj)
-            GL.glUniformMatrix4fv(loc("light_view_proj"), 1, GL.GL_TRUE, light_vp)
-            GL.glUniform3f(loc("eye"), *np.asarray(camera.eye, dtype=float))
-            GL.glUniform3f(loc("key_dir"), *key_dir)
-            fill = np.array([-key_dir[0], -key_dir[1], 0.6])
-            GL.glUniform3f(loc("fill_dir"), *(fill / np.linalg.norm(fill)))
-            GL.glUniform1i(loc("use_shadows"), int(use_shadows))
-            GL.glUniform1i(loc("shadow_map"), 0)
-            if use_shadows:
-                GL.glActiveTexture(GL.GL_TEXTURE0)
-                GL.glBindTexture(GL.GL_TEXTURE_2D, self._shadow[1])
+                self._shadow_pass(light_vp, n_floor, n_opaque)
+            self._begin_colour_pass(w, h, style.background)
+            loc = self._set_lighting(view_proj, light_vp, camera.eye, key_dir, use_shadows)
             if n_opaque:
                 GL.glUniform1i(loc("unlit"), 0)
                 GL.glBindVertexArray(self._vao)
@@ -329,28 +298,75 @@ class OffscreenRenderer:
                 GL.glUniform1i(loc("unlit"), 1)
                 GL.glDrawArrays(GL.GL_LINES, 0, n_line)
             if n_tri > n_opaque:
-                # translucent last: tested against but not written to the depth buffer, front faces only
-                # (the primitives are closed and wound counter-clockwise outward), so one layer blends
-                self._upload(tri_p, tri_n, tri_c)
-                GL.glUniform1i(loc("unlit"), 0)
-                GL.glDepthMask(GL.GL_FALSE)
-                GL.glEnable(GL.GL_CULL_FACE)
-                GL.glCullFace(GL.GL_BACK)
-                GL.glDrawArrays(GL.GL_TRIANGLES, n_opaque, n_tri - n_opaque)
-                GL.glDisable(GL.GL_CULL_FACE)
-                GL.glDepthMask(GL.GL_TRUE)
-            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._msaa_fbo)
-            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._resolve_fbo)
-            GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
-            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._resolve_fbo)
-            GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
-            raw = GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
-            GL.glFinish()
-        img = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1]
-        if ss > 1:
-            img = img.reshape(camera.height, ss, camera.width, ss, 3).astype(np.uint32).sum(axis=(1, 3))
-            img = ((img + (ss * ss) // 2) // (ss * ss)).astype(np.uint8)
-        return np.ascontiguousarray(img)
+                self._translucent_pass(loc, tri_p, tri_n, tri_c, n_opaque, n_tri)
+            raw = self._read_pixels(w, h)
+        return _downsampled(np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1], ss)
+
+    def _shadow_pass(self, light_vp, n_floor, n_opaque):
+        """Depth of the opaque casters (vertices n_floor..n_opaque) seen from the key light into the shadow map."""
+        self._ensure_shadow_map()
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._shadow[0])
+        GL.glViewport(0, 0, SHADOW_MAP_SIZE, SHADOW_MAP_SIZE)
+        GL.glClear(GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glUseProgram(self._depth_program)
+        GL.glUniformMatrix4fv(GL.glGetUniformLocation(self._depth_program, "light_view_proj"),
+                              1, GL.GL_TRUE, light_vp)
+        GL.glBindVertexArray(self._vao)
+        GL.glDrawArrays(GL.GL_TRIANGLES, n_floor, n_opaque - n_floor)  # opaque casters only
+
+    def _begin_colour_pass(self, w, h, background):
+        """Bind and clear the multisampled framebuffer (w x h px) to ``background`` (RGB 0-255), blending on."""
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._msaa_fbo)
+        GL.glViewport(0, 0, w, h)
+        bg = np.asarray(background, dtype=float) / 255.0
+        GL.glClearColor(bg[0], bg[1], bg[2], 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glEnable(GL.GL_MULTISAMPLE)
+        GL.glEnable(GL.GL_BLEND)
+        GL.glBlendFunc(GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA)
+
+    def _set_lighting(self, view_proj, light_vp, eye, key_dir, use_shadows):
+        """Use the lit program with the camera, the key and fill lights and the shadow map; returns its uniform lookup."""
+        prog = self._program
+        GL.glUseProgram(prog)
+        loc = lambda name: GL.glGetUniformLocation(prog, name)  # noqa: E731
+        GL.glUniformMatrix4fv(loc("view_proj"), 1, GL.GL_TRUE, view_proj)
+        GL.glUniformMatrix4fv(loc("light_view_proj"), 1, GL.GL_TRUE, light_vp)
+        GL.glUniform3f(loc("eye"), *np.asarray(eye, dtype=float))
+        GL.glUniform3f(loc("key_dir"), *key_dir)
+        fill = np.array([-key_dir[0], -key_dir[1], 0.6])
+        GL.glUniform3f(loc("fill_dir"), *(fill / np.linalg.norm(fill)))
+        GL.glUniform1i(loc("use_shadows"), int(use_shadows))
+        GL.glUniform1i(loc("shadow_map"), 0)
+        if use_shadows:
+            GL.glActiveTexture(GL.GL_TEXTURE0)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, self._shadow[1])
+        return loc
+
+    def _translucent_pass(self, loc, tri_p, tri_n, tri_c, n_opaque, n_tri):
+        """The translucent triangles n_opaque..n_tri, drawn last: tested against but not written to the depth
+        buffer, front faces only (the primitives are closed and wound counter-clockwise outward), so one layer blends."""
+        self._upload(tri_p, tri_n, tri_c)
+        GL.glUniform1i(loc("unlit"), 0)
+        GL.glDepthMask(GL.GL_FALSE)
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glCullFace(GL.GL_BACK)
+        GL.glDrawArrays(GL.GL_TRIANGLES, n_opaque, n_tri - n_opaque)
+        GL.glDisable(GL.GL_CULL_FACE)
+        GL.glDepthMask(GL.GL_TRUE)
+
+    def _read_pixels(self, w, h):
+        """Resolve the multisampled image and read it back: w x h RGB bytes, bottom row first."""
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._msaa_fbo)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._resolve_fbo)
+        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._resolve_fbo)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        raw = GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+        GL.glFinish()
+        return raw
 
     @staticmethod
     def _light_matrix(positions, key_dir):
@@ -363,6 +379,15 @@ class OffscreenRenderer:
         up = np.array([0.0, 0.0, 1.0]) if abs(key_dir[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
         view = look_at(centre + key_dir * 2.0 * radius, centre, up)
         return _ortho(radius, radius, 0.5 * radius, 3.5 * radius) @ view
+
+
+def _downsampled(img, ss):
+    """(H ss, W ss, 3) uint8 image averaged over ss x ss blocks (rounded) into (H, W, 3), contiguous."""
+    if ss > 1:
+        h, w = img.shape[0] // ss, img.shape[1] // ss
+        img = img.reshape(h, ss, w, ss, 3).astype(np.uint32).sum(axis=(1, 3))
+        img = ((img + (ss * ss) // 2) // (ss * ss)).astype(np.uint8)
+    return np.ascontiguousarray(img)
 
 
 def _assemble(scene):
@@ -379,25 +404,10 @@ def _assemble(scene):
 
     lp, lc = [], []
     n_floor = 0
-    grid = scene.grid
-    if grid is not None:
-        half = 0.5 * grid.size
-        cx, cy = grid.center
-        z = grid.height
-        if z is None:
-            lowest = min((float(np.min(sh.mesh.triangles(sh.pose)[0][:, 2])) for sh in scene.shapes), default=0.0)
-            z = min(0.0, lowest - FLOOR_CLEARANCE)
-        quad = np.array([[cx - half, cy - half, z], [cx + half, cy - half, z], [cx + half, cy + half, z],
-                         [cx - half, cy - half, z], [cx + half, cy + half, z], [cx - half, cy + half, z]])
-        add(quad, np.tile([0.0, 0.0, 1.0], (6, 1)), grid.plane_color)
+    if scene.grid is not None:
+        quad, lp, lc = _floor_grid(scene.grid, scene.shapes)
+        add(quad, np.tile([0.0, 0.0, 1.0], (6, 1)), scene.grid.plane_color)
         n_floor = 6
-        count = int(round(grid.size / grid.spacing))
-        offsets = -half + grid.spacing * np.arange(count + 1)
-        for k, off in enumerate(offsets):
-            color = grid.major_line_color if (k - count // 2) % grid.major_every == 0 else grid.line_color
-            lp.append(np.array([[cx + off, cy - half, z], [cx + off, cy + half, z],
-                                [cx - half, cy + off, z], [cx + half, cy + off, z]]))
-            lc.append(np.tile(color, (4, 1)))
     for s in scene.shapes:
         p, n = s.mesh.triangles(s.pose)
         add(p, n, s.color)
@@ -406,19 +416,8 @@ def _assemble(scene):
         if len(p):
             add(p, n, strip.color)
     for sl in scene.sphere_lists:
-        pts = np.asarray(sl.points, dtype=float).reshape(-1, 3)
-        if not len(pts):
-            continue
-        ball = sphere_mesh(0.5 * sl.diameter, stacks=MARKER_SPHERE_STACKS)
-        bp, bn = ball.triangles()
-        p = (pts[:, None, :] + bp[None]).reshape(-1, 3)
-        n = np.broadcast_to(bn, (len(pts),) + bn.shape).reshape(-1, 3)
-        color = np.asarray(sl.color, dtype=float)
-        if color.ndim == 2:
-            if color.shape != (len(pts), 4):
-                raise InvalidInput(f"sphere list colors shape {color.shape}, expected ({len(pts)}, 4)")
-            color = np.repeat(color, len(bp), axis=0)
-        add(p, n, color)
+        if len(np.asarray(sl.points, dtype=float).reshape(-1, 3)):
+            add(*_sphere_triangles(sl))
     cat = lambda xs, k: np.concatenate(xs) if xs else np.zeros((0, k))  # noqa: E731
     p, n, c = cat(tp, 3), cat(tn, 3), cat(tc, 4)
     # after the floor: opaque triangles, then translucent ones (drawn last without depth writes)
@@ -427,6 +426,47 @@ def _assemble(scene):
                             n_floor + np.flatnonzero(translucent)])
     n_opaque = len(p) - int(translucent.sum())
     return p[order], n[order], c[order], cat(lp, 3), cat(lc, 4), n_floor, n_opaque
+
+
+def _floor_grid(grid, shapes):
+    """The floor of a GroundGrid: its quad (6, 3) m (two triangles) and its lines, lists of (4, 3) positions
+    (two segments) and (4, 4) RGBA.  Without a given height the floor sits FLOOR_CLEARANCE (m) below the
+    lowest shape vertex, and never above z = 0."""
+    half = 0.5 * grid.size
+    cx, cy = grid.center
+    z = grid.height
+    if z is None:
+        lowest = min((float(np.min(sh.mesh.triangles(sh.pose)[0][:, 2])) for sh in shapes), default=0.0)
+        z = min(0.0, lowest - FLOOR_CLEARANCE)
+    quad = np.array([[cx - half, cy - half, z], [cx + half, cy - half, z], [cx + half, cy + half, z],
+                     [cx - half, cy - half, z], [cx + half, cy + half, z], [cx - half, cy + half, z]])
+    lp, lc = [], []
+    count = int(round(grid.size / grid.spacing))
+    offsets = -half + grid.spacing * np.arange(count + 1)
+    for k, off in enumerate(offsets):
+        color = grid.major_line_color if (k - count // 2) % grid.major_every == 0 else grid.line_color
+        lp.append(np.array([[cx + off, cy - half, z], [cx + off, cy + half, z],
+                            [cx - half, cy + off, z], [cx + half, cy + off, z]]))
+        lc.append(np.tile(color, (4, 1)))
+    return quad, lp, lc
+
+
+def _sphere_triangles(sphere_list):
+    """Triangle soup (positions m, normals, RGBA) of a non-empty SphereList: one sphere mesh per point.
+
+    Raises InvalidInput when per-point colours are given with a shape other than (points, 4).
+    """
+    pts = np.asarray(sphere_list.points, dtype=float).reshape(-1, 3)
+    ball = sphere_mesh(0.5 * sphere_list.diameter, stacks=MARKER_SPHERE_STACKS)
+    bp, bn = ball.triangles()
+    p = (pts[:, None, :] + bp[None]).reshape(-1, 3)
+    n = np.broadcast_to(bn, (len(pts),) + bn.shape).reshape(-1, 3)
+    color = np.asarray(sphere_list.color, dtype=float)
+    if color.ndim == 2:
+        if color.shape != (len(pts), 4):
+            raise InvalidInput(f"sphere list colors shape {color.shape}, expected ({len(pts)}, 4)")
+        color = np.repeat(color, len(bp), axis=0)
+    return p, n, color
 
 
 # --- files ------------------------------------------------------------------------------------
