@@ -216,8 +216,14 @@ def tcp_path_figure(motions, ideal_paths, planned_tolerance=None, executed_toler
     ideal = [(label, _array(f"ideal_paths[{label!r}]", pts, 2, 3)) for label, pts in ideal_paths]
     fig = _figure(13.0, 6.2)
     gs = fig.add_gridspec(1, 2, width_ratios=(1.1, 1.0), left=0.02, right=0.98, bottom=0.2, top=0.86, wspace=0.18)
-    ax = fig.add_subplot(gs[0], projection="3d")
-    ax_dev = fig.add_subplot(gs[1])
+    _draw_tcp_positions(fig.add_subplot(gs[0], projection="3d"), motions, ideal)
+    _draw_path_deviation(fig.add_subplot(gs[1]), motions, planned_tolerance, executed_tolerance)
+    fig.suptitle(title)
+    return fig
+
+
+def _draw_tcp_positions(ax, motions, ideal):
+    """3D axes of :func:`tcp_path_figure`: the ideal polylines (wide, light), set and actual TCP, in mm, equal scales."""
     for label, pts in ideal:
         pm = pts * M_TO_MM
         ax.plot(pm[:, 0], pm[:, 1], pm[:, 2], color=IDEAL_COLOR, lw=6.0, alpha=0.22, label=label)
@@ -237,6 +243,11 @@ def tcp_path_figure(motions, ideal_paths, planned_tolerance=None, executed_toler
     ax.set_zlabel("z [mm]")
     ax.set_title("TCP position (base frame); the ideal path is the wide grey line", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.02), fontsize=8, ncol=2, frameon=False)
+
+
+def _draw_path_deviation(ax_dev, motions, planned_tolerance, executed_tolerance):
+    """Deviation axes of :func:`tcp_path_figure`: set and actual distance from the ideal path in µm over the
+    motions' time axis, each tolerance (m) as a PASS/FAIL mark in the title and a dotted line where in view."""
     offsets, gap = motion_offsets(motions)
     worst_set = worst_act = 0.0
     for k, (m, off) in enumerate(zip(motions, offsets)):
@@ -258,8 +269,6 @@ def tcp_path_figure(motions, ideal_paths, planned_tolerance=None, executed_toler
                      fontsize=9, pad=22)
     ax_dev.grid(True, alpha=0.35)
     ax_dev.legend(loc="upper left", bbox_to_anchor=(0.0, -0.13), fontsize=8, ncol=4, frameon=False)
-    fig.suptitle(title)
-    return fig
 
 
 def plot_tcp_path(motions, filename, ideal_paths, planned_tolerance=None, executed_tolerance=None,
@@ -338,37 +347,16 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
             raise InvalidInput(f"joints index {i} outside [0, {n})")
     fig = _figure(3.4 * len(joints) + 0.8, 8.2)
     axes = fig.subplots(3, len(joints), sharex=True, squeeze=False)
-    quantities = (("velocity", "rad/s"), ("acceleration", "rad/s²"), ("jerk", "rad/s³"))
     limit = None if max_jerk is None else np.asarray(max_jerk, float)
     for m, (label, (t, v, a, j)) in enumerate(data.items()):
-        color = METHOD_COLORS[m % len(METHOD_COLORS)]
-        if label in impulses:
-            text = f"{label}: acceleration and jerk are impulses at the knots (arrows, not to scale)"
-        else:
-            peak = np.abs(j[:, joints]).max(axis=0)
-            text = f"{label} (peak |jerk| {peak.max():.3g} rad/s³"
-            if limit is not None:
-                text += f", limit {limit[joints].min():.0f}: {_mark(bool(np.all(peak <= limit[joints])))}"
-            text += ")"
+        text = _method_legend_text(label, j, joints, limit, label in impulses)
         for row, series in enumerate((v, a, j)):
             for col, i in enumerate(joints):
-                ax = axes[row, col]
                 if series is not None:
-                    ax.plot(t, series[:, i], color=color, lw=1.3 if m == 0 else 1.0,
-                            label=text if (row, col) == (0, 0) else None)
+                    axes[row, col].plot(t, series[:, i], color=METHOD_COLORS[m % len(METHOD_COLORS)],
+                                        lw=1.3 if m == 0 else 1.0, label=text if (row, col) == (0, 0) else None)
     for col, i in enumerate(joints):
-        for row in (1, 2):   # impulses after the lines, so they reach the top of the lines' scale
-            ax = axes[row, col]
-            lo, hi = ax.get_ylim()
-            for m, label in enumerate(data):
-                if label in impulses:
-                    tk, dv = (np.asarray(x, float) for x in impulses[label])
-                    _draw_impulses(ax, row, tk, dv[:, i], METHOD_COLORS[m % len(METHOD_COLORS)])
-            if row == 2 and limit is not None:
-                for sign in (1, -1):
-                    ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
-                               label=f"jerk limit ±{limit[i]:.0f} rad/s³" if sign == 1 else None)
-                ax.set_ylim(min(lo, -1.15 * limit[i]), max(hi, 1.15 * limit[i]))
+        _draw_impulses_and_jerk_limit(axes[1:, col], i, data, impulses, limit)
         axes[0, col].set_title(labels[i], fontsize=10)
         axes[2, col].set_xlabel("time [s]")
         for row in range(3):
@@ -377,7 +365,7 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
             if waypoint_times is not None:
                 for tk in np.asarray(waypoint_times, dtype=float):
                     ax.axvline(tk, color="#adb5bd", lw=0.6, zorder=0)
-    for row, (name, unit) in enumerate(quantities):
+    for row, (name, unit) in enumerate((("velocity", "rad/s"), ("acceleration", "rad/s²"), ("jerk", "rad/s³"))):
         axes[row, 0].set_ylabel(f"{name} [{unit}]")
     handles, names = axes[0, 0].get_legend_handles_labels()
     h2, n2 = axes[2, 0].get_legend_handles_labels()
@@ -385,6 +373,34 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.08 + 0.018 * ((len(names) + len(n2) + 1) // 2), 1, 1))
     return fig
+
+
+def _method_legend_text(label, jerks, joints, limit, is_impulse):
+    """Legend entry of one method: its peak |jerk| (rad/s³) over ``joints`` and, with a jerk ``limit``
+    (n,) rad/s³, PASS/FAIL; an impulse method says its acceleration and jerk are impulses."""
+    if is_impulse:
+        return f"{label}: acceleration and jerk are impulses at the knots (arrows, not to scale)"
+    peak = np.abs(jerks[:, joints]).max(axis=0)
+    text = f"{label} (peak |jerk| {peak.max():.3g} rad/s³"
+    if limit is not None:
+        text += f", limit {limit[joints].min():.0f}: {_mark(bool(np.all(peak <= limit[joints])))}"
+    return text + ")"
+
+
+def _draw_impulses_and_jerk_limit(axes, i, data, impulses, limit):
+    """On the acceleration and jerk axes (2,) of joint i: the impulse methods' arrows (after the lines, so
+    they reach the top of the lines' scale) and, on the jerk axes, the limit ±limit[i] rad/s³ dashed."""
+    for row, ax in zip((1, 2), axes):
+        lo, hi = ax.get_ylim()
+        for m, label in enumerate(data):
+            if label in impulses:
+                tk, dv = (np.asarray(x, float) for x in impulses[label])
+                _draw_impulses(ax, row, tk, dv[:, i], METHOD_COLORS[m % len(METHOD_COLORS)])
+        if row == 2 and limit is not None:
+            for sign in (1, -1):
+                ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
+                           label=f"jerk limit ±{limit[i]:.0f} rad/s³" if sign == 1 else None)
+            ax.set_ylim(min(lo, -1.15 * limit[i]), max(hi, 1.15 * limit[i]))
 
 
 def plot_interpolation_comparison(methods, filename, joint_names=None, waypoint_times=None, joints=None,
