@@ -484,12 +484,36 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
     (md_path, html_path)
     """
     os.makedirs(directory, exist_ok=True)
-    tolerances = tolerances or Tolerances()
+    content = _report_content(metrics, cycles, title, facts, joint_names, skipped, tolerances or Tolerances())
+    md_path = os.path.join(directory, "report.md")
+    with open(md_path, "w") as f:
+        f.write(_markdown(content, images, directory))
+    html_path = os.path.join(directory, "report.html")
+    with open(html_path, "w") as f:
+        f.write(_html(content, images))
+    return md_path, html_path
+
+
+@dataclass(frozen=True)
+class _ReportContent:
+    """What the Markdown and the HTML report both show: the tables as (header, rows), the summary line."""
+
+    title: str
+    facts: tuple
+    summary: str
+    all_ok: bool
+    motions: tuple
+    notes: str
+    tolerances: tuple
+    bus_ok: bool
+    cycles: tuple
+
+
+def _report_content(metrics, cycles, title, facts, joint_names, skipped, tolerances):
+    """The tables and lines of :func:`write_report`, checked against ``tolerances``."""
     header, rows = _motion_rows(metrics, tolerances)
     if joint_names:
         header[-2] = f"max following error [mdeg] ({' / '.join(joint_names)})"
-    tol_rows = _tolerance_rows(tolerances, joint_names)
-    bus_ok = cycles.deadline_misses <= tolerances.deadline_misses and not cycles.faults
     ok = sum(1 for m in metrics if m.succeeded)
     summary = f"{ok} of {len(metrics) + len(skipped)} motions SUCCESSFUL" + (
         f" (skipped after a failure: {', '.join(skipped)})" if skipped else "")
@@ -500,45 +524,54 @@ def write_report(directory, metrics: Sequence[MotionMetrics], cycles: CycleRepor
              "planned trajectory, per joint. Bus-cycle statistics and histogram: "
              "every start-to-start cycle period the hardware measured during the recording (hardware/cycle_periods), "
              f"deadline miss = period > {DEADLINE_MISS_FACTOR:g} × nominal.")
-    md = [f"# {title}", ""]
-    md += [f"- **{k}**: {v}" for k, v in facts]
-    md += [f"- **result**: {summary}", "", "## Motions", "", _md_table(header, rows), "", notes, "",
-           "## Tolerances", "", _md_table(["quantity", "bound"], tol_rows), "",
-           f"## Bus cycle: {mark(bus_ok)}", "", _md_table(["quantity", "value"], _cycle_rows(cycles)), "",
+    return _ReportContent(
+        title=title, facts=tuple(facts), summary=summary, all_ok=ok == len(metrics) and not skipped,
+        motions=(header, rows), notes=notes,
+        tolerances=(["quantity", "bound"], _tolerance_rows(tolerances, joint_names)),
+        bus_ok=cycles.deadline_misses <= tolerances.deadline_misses and not cycles.faults,
+        cycles=(["quantity", "value"], _cycle_rows(cycles)))
+
+
+def _markdown(c: _ReportContent, images, directory):
+    """report.md: the facts, the three tables and the figures linked relative to ``directory``."""
+    md = [f"# {c.title}", ""]
+    md += [f"- **{k}**: {v}" for k, v in c.facts]
+    md += [f"- **result**: {c.summary}", "", "## Motions", "", _md_table(*c.motions), "", c.notes, "",
+           "## Tolerances", "", _md_table(*c.tolerances), "",
+           f"## Bus cycle: {mark(c.bus_ok)}", "", _md_table(*c.cycles), "",
            "## Figures", ""]
     for caption, path in images:
         md += [f"### {caption}", "", f"![{caption}]({os.path.relpath(path, directory)})", ""]
-    md_path = os.path.join(directory, "report.md")
-    with open(md_path, "w") as f:
-        f.write("\n".join(md))
+    return "\n".join(md)
 
+
+def _html_table(head, body):
     esc = html.escape
+    out = ["<table><tr>" + "".join(f"<th>{esc(h)}</th>" for h in head) + "</tr>"]
+    out += ["<tr>" + "".join(f"<td>{esc(str(x))}</td>" for x in r) + "</tr>" for r in body]
+    return "\n".join(out + ["</table>"])
 
-    def table(head, body):
-        out = ["<table><tr>" + "".join(f"<th>{esc(h)}</th>" for h in head) + "</tr>"]
-        out += ["<tr>" + "".join(f"<td>{esc(str(x))}</td>" for x in r) + "</tr>" for r in body]
-        return "\n".join(out + ["</table>"])
 
-    parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>" + esc(title) + "</title>",
+def _html(c: _ReportContent, images):
+    """report.html: the content of :func:`_markdown` with the figures base64-embedded."""
+    esc = html.escape
+    parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>" + esc(c.title) + "</title>",
              "<style>body{font-family:sans-serif;max-width:1300px;margin:auto;padding:1em}"
              "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;"
              "font-size:13px}th{background:#f1f3f5}img{max-width:100%;border:1px solid #dee2e6}"
-             ".fail{color:#c92a2a}</style></head><body>", f"<h1>{esc(title)}</h1><ul>"]
-    parts += [f"<li><b>{esc(k)}</b>: {esc(str(v))}</li>" for k, v in facts]
-    cls = "" if ok == len(metrics) and not skipped else " class='fail'"
-    parts += [f"<li{cls}><b>result</b>: {esc(summary)}</li></ul>", "<h2>Motions</h2>", table(header, rows),
-              f"<p>{esc(notes)}</p>", "<h2>Tolerances</h2>", table(["quantity", "bound"], tol_rows),
-              f"<h2>Bus cycle: {mark(bus_ok)}</h2>", table(["quantity", "value"], _cycle_rows(cycles)),
+             ".fail{color:#c92a2a}</style></head><body>", f"<h1>{esc(c.title)}</h1><ul>"]
+    parts += [f"<li><b>{esc(k)}</b>: {esc(str(v))}</li>" for k, v in c.facts]
+    cls = "" if c.all_ok else " class='fail'"
+    parts += [f"<li{cls}><b>result</b>: {esc(c.summary)}</li></ul>", "<h2>Motions</h2>", _html_table(*c.motions),
+              f"<p>{esc(c.notes)}</p>", "<h2>Tolerances</h2>", _html_table(*c.tolerances),
+              f"<h2>Bus cycle: {mark(c.bus_ok)}</h2>", _html_table(*c.cycles),
               "<h2>Figures</h2>"]
     for caption, path in images:
         with open(path, "rb") as f:
             data = base64.b64encode(f.read()).decode("ascii")
         parts.append(f"<h3>{esc(caption)}</h3><img alt='{esc(caption)}' src='data:image/png;base64,{data}'>")
     parts.append("</body></html>")
-    html_path = os.path.join(directory, "report.html")
-    with open(html_path, "w") as f:
-        f.write("\n".join(parts))
-    return md_path, html_path
+    return "\n".join(parts)
 
 
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
