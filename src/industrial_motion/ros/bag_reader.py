@@ -149,6 +149,22 @@ def _column_index(chunk_names, joint_names, first_cycle):
     return [list(chunk_names).index(name) for name in joint_names]
 
 
+def _cut_from(segments, first):
+    """Drop every row at or after cycle ``first`` from ``segments`` (in place); returns how many were dropped.
+
+    Segments stay sorted by cycle (each new one starts where the rule cut the stream), so the rows at
+    or after ``first`` are a suffix: whole segments are dropped from the end, then the last one is cut.
+    """
+    replaced = 0
+    while segments and segments[-1][0][0] >= first:
+        replaced += len(segments.pop()[0])
+    if segments and segments[-1][0][-1] >= first:
+        keep = segments[-1][0] < first
+        replaced += int(np.count_nonzero(~keep))
+        segments[-1] = [a[keep] for a in segments[-1]]
+    return replaced
+
+
 def reconstruct_setpoints(chunks: Iterable, joint_names: Optional[Sequence[str]] = None,
                           offsets: Optional[Sequence[int]] = None) -> SetpointStream:
     """Apply SetpointChunk messages in order with the replacement rule.
@@ -189,14 +205,7 @@ def reconstruct_setpoints(chunks: Iterable, joint_names: Optional[Sequence[str]]
             v = np.asarray(msg.velocities, dtype=float).reshape(m, n)[:, idx]
         else:
             v = np.full((m, n), np.nan)
-        # segments stay sorted by cycle (each new one starts where the rule cut the stream), so the rows at
-        # or after `first` are a suffix: drop whole segments from the end, then cut the last one
-        while segments and segments[-1][0][0] >= first:
-            replaced += len(segments.pop()[0])
-        if segments and segments[-1][0][-1] >= first:
-            keep = segments[-1][0] < first
-            replaced += int(np.count_nonzero(~keep))
-            segments[-1] = [a[keep] for a in segments[-1]]
+        replaced += _cut_from(segments, first)
         if m:
             segments.append([first + np.arange(m, dtype=np.int64), p, v,
                              np.full(m, int(msg.trajectory_id), dtype=np.uint64)])
