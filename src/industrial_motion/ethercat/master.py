@@ -47,6 +47,7 @@ from industrial_motion.errors import InvalidInput, MotionError, MoveItErrorCode
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper, wrap_int32
+from industrial_motion.ethercat.reply_age import ReplyAgeFilter
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import (CyclePeriodsData, HardwareInterface, HardwareStatusData,
                                                   JointStateData, ResetResult, Setpoint, GapCounter,
@@ -420,6 +421,7 @@ class EthercatMaster(HardwareInterface):
         self._dc_integral = 0
         self._dc_offset_ns = 0
         self._dc_last = 0
+        self._reply_age = ReplyAgeFilter()     # late (index-aliased) replies are lost frames
         # published (under _lock)
         self._fault: Optional[BusFault] = None
         self._al_states = [0] * n
@@ -501,6 +503,12 @@ class EthercatMaster(HardwareInterface):
         return tuple(self._faults)
 
     @property
+    def late_replies(self) -> int:
+        """Process-data replies with the right working counter that were not used because their DC
+        time showed them late (a reused frame index; :mod:`.reply_age`); counted in lost_frames too."""
+        return self._reply_age.late
+
+    @property
     def operational(self) -> bool:
         """True while the cycle plays the setpoint buffer (all drives OPERATION_ENABLED, no fault)."""
         return self._mode is _Mode.RUNNING
@@ -568,9 +576,16 @@ class EthercatMaster(HardwareInterface):
                                "needs CAP_NET_RAW (see README, 'EtherCAT master')") from None
         self._bus = bus
         soem_sockets = _open_fds() - fds_before
+        # Slaves that boot after the master, or a host that keeps the link's other end off the CPU
+        # for longer than SOEM's 20 ms detection broadcast: ask again until state_timeout.
+        deadline = time.monotonic() + cfg.state_timeout
         found = bus.config_init()
+        while found <= 0 and time.monotonic() < deadline:
+            time.sleep(SUPERVISOR_PERIOD)
+            found = bus.config_init()
         if found <= 0:
-            raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' "
+            raise BringUpError(f"no EtherCAT slave answers on interface '{cfg.interface}' within state_timeout "
+                               f"{cfg.state_timeout} s "
                                f"(expected {len(cfg.slaves)}: first '{cfg.slaves[0].name}')")
         self._check_identities(bus.slaves)
         for slave, slave_cfg in zip(bus.slaves, cfg.slaves):
@@ -835,6 +850,8 @@ class EthercatMaster(HardwareInterface):
             valid = wkc >= self._expected_wkc - 2 * n
         else:
             valid = wkc == self._expected_wkc
+        if valid and self.config.dc_enabled and not self._reply_age.fresh(self._bus.dc_time, now_ns):
+            valid = False  # a late reply under a reused frame index: inputs from the past
         watched = mode in (_Mode.RUNNING, _Mode.ENABLING) and self.fault is None
         if watched and not self._watched:
             self._last_valid = now  # the timeout runs from the start of the watch (enable, reset)
@@ -860,6 +877,10 @@ class EthercatMaster(HardwareInterface):
                 self._faulted_step(self._states)
                 self._stage_outputs()
                 return True
+            # The unchanged target resent tells the drives to stand still (CSP): a stop ramp that
+            # starts after this silence starts from rest at that target, not from the velocity of a
+            # row the drives never got (else they would move on by v^2 / 2a after stopping).
+            self._command_velocity = np.zeros(n)
             return False
         if not self._measured:
             return True
@@ -943,7 +964,7 @@ class EthercatMaster(HardwareInterface):
                 # Resume holding the ACTUAL position: replace whatever the buffer held by a hold
                 # row and play it now, so the buffer's last setpoint is the actual position at rest.
                 first = self._cycle + 1
-                self._buffer.write_chunk(first, self._position[None, :], np.zeros((1, n)), 0)
+                self._buffer.write_chunk(first, self._position[None, :], np.zeros((1, n)), 0, bus_timeline=True)
                 self._last_setpoint = None
                 self.write(self._buffer.next_setpoint(first, self._position, np.zeros(n)))
                 self._controlword = [int(cia402.ControlCommand.ENABLE_OPERATION)] * n
@@ -1073,6 +1094,10 @@ class EthercatMaster(HardwareInterface):
                   f"({self._bad_streak} consecutive cycles)")
         if wkc == EC_NOFRAME:
             return BusFault(self._cycle, FaultCause.NO_FRAME, detail=f"no process-data frame came back {window}")
+        if wkc == self._expected_wkc:  # right working counter, but the reply was a late one
+            return BusFault(self._cycle, FaultCause.NO_FRAME,
+                            detail=f"only late process-data replies came back {window}: their DC time lags by more "
+                                   f"than {self._reply_age.tolerance_ns * 1e-6:.0f} ms ({self._reply_age.late} late)")
         detail = f"working counter {wkc} != {self._expected_wkc} {window}"
         per_slave = self._expected_wkc // len(cfg.slaves) if self._expected_wkc % len(cfg.slaves) == 0 else 0
         if per_slave and 0 <= wkc < self._expected_wkc and wkc % per_slave == 0:
