@@ -110,12 +110,13 @@ def test_the_module_import_graph_is_acyclic():
 #: master"). The cycle step is pure: no socket, thread, clock or pysoem.
 ETHERCAT_MAY_IMPORT = {
     "faults": {"cia402"},
-    "cycle": {"cia402", "config", "faults", "reply_age"},
+    "cycle": {"cia402", "config", "counts", "faults", "reply_age"},
     "reply_age": set(),
+    "counts": set(),
     "bringup": {"cia402", "faults"},
     "supervisor": {"cia402", "cycle", "faults"},
     "pacing": set(),
-    "master": {"bringup", "cia402", "config", "cycle", "faults", "pacing", "supervisor"},
+    "master": {"bringup", "cia402", "config", "counts", "cycle", "faults", "pacing", "supervisor"},
 }
 CYCLE_FORBIDDEN = {"socket", "threading", "time", "pysoem", "queue", "multiprocessing"}
 

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from industrial_motion.ethercat import cia402
-from industrial_motion.ethercat.config import (EthercatConfigError, PositionUnwrapper,
-                                               config_from_dict, interpolation_time_period, load_config,
-                                               pdo_mapping_sdos, wrap_int32)
+from industrial_motion.ethercat.config import (EthercatConfigError, config_from_dict, interpolation_time_period,
+                                               load_config, pdo_mapping_sdos)
+from industrial_motion.ethercat.counts import PositionUnwrapper, wrap_int32
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

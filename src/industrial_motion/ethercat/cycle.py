@@ -29,7 +29,8 @@ import numpy as np
 
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.cia402 import DriveState
-from industrial_motion.ethercat.config import EthercatConfig, PositionUnwrapper
+from industrial_motion.ethercat.config import EthercatConfig
+from industrial_motion.ethercat.counts import PositionUnwrapper
 from industrial_motion.ethercat.faults import EC_NOFRAME, BusFault, FaultCause
 from industrial_motion.ethercat.reply_age import ReplyAgeFilter
 from industrial_motion.hardware.buffer import SetpointBuffer

@@ -36,7 +36,8 @@ from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.bringup import (BringUpError, DriveIo, close_bus, configure_to_safeop,
                                                 make_packet_sockets_nonblocking, open_bus, request_op)
 from industrial_motion.ethercat.cia402 import DriveState
-from industrial_motion.ethercat.config import EthercatConfig, wrap_int32
+from industrial_motion.ethercat.config import EthercatConfig
+from industrial_motion.ethercat.counts import wrap_int32
 from industrial_motion.ethercat.cycle import Cycle, CycleCommand, CycleInputs, CycleMode
 from industrial_motion.ethercat.faults import BusFault, BusHealth
 from industrial_motion.ethercat.pacing import AbsoluteSleeper, CycleTiming, CycleTimingSummary
