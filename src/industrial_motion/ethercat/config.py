@@ -427,24 +427,9 @@ def _slave(position, raw, defaults, cycle_period):
         extra_sdos=tuple(extra))
 
 
-def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConfig:
-    """Validate a parsed ethercat.yaml; ``interface`` overrides the file's interface.
-
-    Raises
-    ------
-    EthercatConfigError
-        Naming the field, its value and the rule it breaks.
-    """
-    if not isinstance(raw, dict):
-        raise EthercatConfigError(f"ethercat configuration must be a mapping, got {type(raw).__name__}")
-    unknown = set(raw) - _TOP_KEYS
-    if unknown:
-        raise EthercatConfigError(f"unknown keys {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
-    interface = interface if interface is not None else raw.get("interface")
-    if not isinstance(interface, str) or not interface:
-        raise EthercatConfigError(f"interface = {interface!r} must be a network interface name")
-    period = _float("cycle_period", raw.get("cycle_period", DEFAULT_CYCLE_PERIOD), 1e-5, high=0.1)
-    interpolation_time_period(period)
+def _bus_timing(raw, period) -> dict:
+    """The distributed-clock and timeout keys of a parsed ethercat.yaml, checked against the cycle
+    ``period`` (s) and each other; ``EthercatConfig`` keyword arguments."""
     dc = raw.get("distributed_clocks", {}) or {}
     if not isinstance(dc, dict):
         raise EthercatConfigError(f"distributed_clocks = {dc!r} must be a mapping {{enabled, sync0_shift}}")
@@ -466,6 +451,29 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
     if sm_watchdog <= bus_timeout:
         raise EthercatConfigError(f"sm_watchdog = {sm_watchdog} s must be > bus_timeout = {bus_timeout} s: the "
                                   f"master's controlled stop must come before the drives' own watchdog stop")
+    return dict(dc_enabled=dc_enabled, sync0_shift=shift, bus_timeout=bus_timeout, sm_watchdog=sm_watchdog,
+                receive_timeout=receive_timeout)
+
+
+def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConfig:
+    """Validate a parsed ethercat.yaml; ``interface`` overrides the file's interface.
+
+    Raises
+    ------
+    EthercatConfigError
+        Naming the field, its value and the rule it breaks.
+    """
+    if not isinstance(raw, dict):
+        raise EthercatConfigError(f"ethercat configuration must be a mapping, got {type(raw).__name__}")
+    unknown = set(raw) - _TOP_KEYS
+    if unknown:
+        raise EthercatConfigError(f"unknown keys {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    interface = interface if interface is not None else raw.get("interface")
+    if not isinstance(interface, str) or not interface:
+        raise EthercatConfigError(f"interface = {interface!r} must be a network interface name")
+    period = _float("cycle_period", raw.get("cycle_period", DEFAULT_CYCLE_PERIOD), 1e-5, high=0.1)
+    interpolation_time_period(period)
+    timing = _bus_timing(raw, period)
     defaults = raw.get("drive_defaults", {}) or {}
     if not isinstance(defaults, dict) or set(defaults) - _SLAVE_KEYS:
         raise EthercatConfigError(f"drive_defaults keys {sorted(defaults) if isinstance(defaults, dict) else defaults!r}"
@@ -487,10 +495,7 @@ def config_from_dict(raw: dict, interface: Optional[str] = None) -> EthercatConf
         raise EthercatConfigError(f"poll_receive = {poll_receive!r} must be true or false")
     return EthercatConfig(
         poll_receive=poll_receive,
-        interface=interface, cycle_period=period, dc_enabled=dc_enabled, sync0_shift=shift,
-        bus_timeout=bus_timeout,
-        sm_watchdog=sm_watchdog,
-        receive_timeout=receive_timeout,
+        interface=interface, cycle_period=period, **timing,
         state_timeout=_float("state_timeout", raw.get("state_timeout", DEFAULT_STATE_TIMEOUT), 0.0, low_open=True),
         enable_timeout=_float("enable_timeout", raw.get("enable_timeout", DEFAULT_ENABLE_TIMEOUT), 0.0, low_open=True),
         encoder_frozen_cycles=_int("encoder_frozen_cycles",
