@@ -446,7 +446,7 @@ class HardwareInterface(abc.ABC):
         late_before, offset_before = buffer.late_chunks, buffer.cycle_offset
         buffer.write(chunk)
         last = buffer.last_setpoint
-        return ChunkReceipt(buffer.late_chunks != late_before, buffer.cycle_offset != offset_before,
+        return ChunkReceipt(buffer.late_chunks != late_before, buffer.cycle_offset > offset_before,
                             int(buffer.cycle_offset), -1 if last is None else int(last.cycle))
 
     def joint_handle(self, name) -> JointHandle:
