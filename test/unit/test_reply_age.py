@@ -49,6 +49,13 @@ def test_lateness_cannot_ratchet_up_in_steps_below_the_tolerance():
     assert results[:3] == [True, True, True] and not any(results[3:])  # 2, 4, 6 ms used; 8 ms and later refused
 
 
+def test_a_step_of_the_dc_time_is_learnt_again_after_relearn_after_late_replies():
+    f = ReplyAgeFilter(tolerance_ns=6 * MS, relearn_after=32)
+    assert all(_stream(f, 10**12, 10**9, 50))
+    stepped = _stream(f, 10**12 + 50 * MS - 40 * MS, 10**9 + 50 * MS, 100)  # the DC time steps back 40 ms
+    assert stepped[:31] == [False] * 31 and all(stepped[31:]) and f.relearned == 1 and f.late == 31
+
+
 def test_invalid_parameters_are_refused():
     with pytest.raises(ValueError, match="tolerance_ns = 0"):
         ReplyAgeFilter(tolerance_ns=0)

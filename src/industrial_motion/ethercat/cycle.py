@@ -21,7 +21,6 @@ The cycle counter is the clock of execution: it advances only on a cycle with va
 (or while a latched fault ramps), so after a gap the next row follows the last one sent.
 """
 import enum
-import math
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
@@ -35,6 +34,7 @@ from industrial_motion.ethercat.faults import EC_NOFRAME, BusFault, FaultCause
 from industrial_motion.ethercat.reply_age import ReplyAgeFilter
 from industrial_motion.hardware.buffer import SetpointBuffer
 from industrial_motion.hardware.interface import GapCounter, Setpoint
+from industrial_motion.hardware.stop_ramp import SynchronizedStop
 from industrial_motion.model.limits import LIMIT_TOLERANCE, JointLimits  # rad, float round-off of the interpolator
 
 #: Cycles the master keeps target = actual after every drive reports OPERATION_ENABLED.
@@ -136,7 +136,7 @@ class CycleState:
     settle: int = 0
     measured: bool = False
     fault: Optional[BusFault] = None   # the latched fault (first since start / reset)
-    stop_ramp: Optional[tuple] = None  # (cycle0, p0, v0, duration) after a fault
+    stop_ramp: Optional[SynchronizedStop] = None  # after a fault
     last_setpoint: Optional[Setpoint] = None
     unwrapper: PositionUnwrapper = None
     raw_position: np.ndarray = None     # counts, int32 as read
@@ -452,14 +452,8 @@ class Cycle:
         s, period = self.state, self.config.cycle_period
         if s.stop_ramp is None:
             v0 = np.where(np.abs(s.command_velocity) * period <= self.step_limit, s.command_velocity, 0.0)
-            duration = float(np.max(np.abs(v0) / self.limits.max_acceleration))
-            steps = max(1, math.ceil(duration / period - 1e-9))
-            s.stop_ramp = (s.cycle, s.command.copy(), v0, steps * period)
-        c0, p0, v0, duration = s.stop_ramp
-        tau = min((s.cycle + 1 - c0) * period, duration)
-        position = p0 + v0 * (tau - tau * tau / (2.0 * duration))
-        velocity = v0 * (1.0 - tau / duration) if tau < duration else np.zeros(self.n)
-        return position, velocity
+            s.stop_ramp = SynchronizedStop.plan(s.cycle, s.command, v0, self.limits.max_acceleration, period)
+        return s.stop_ramp.sample(s.cycle + 1)
 
     def _faulted_step(self, states):
         """Latched fault: enabled drives ramp to rest within max_acceleration then hold; the others

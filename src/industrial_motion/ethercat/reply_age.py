@@ -23,18 +23,28 @@ from typing import Optional
 DEFAULT_TOLERANCE_NS = 6_000_000
 #: ns per reply by which the offset estimate decays (clock drift allowance).
 DEFAULT_DRIFT_NS = 1_000
+#: Consecutive late replies after which the offset is learnt again from the current ones: a step of
+#: the DC time (seen once under heavy load during bring-up: every reply 6+ ms "late" for 200 ms) must
+#: not turn a healthy bus into a fault. Two rounds of SOEM's 16 frame indices: a run of aliased
+#: replies after a host stall is shorter (the virtual drives drop frames older than 20 ms).
+DEFAULT_RELEARN_AFTER = 32
 
 
 class ReplyAgeFilter:
     """Judge process-data replies fresh or late by their DC time (module docstring)."""
 
-    def __init__(self, tolerance_ns: int = DEFAULT_TOLERANCE_NS, drift_ns: int = DEFAULT_DRIFT_NS):
-        if tolerance_ns <= 0 or drift_ns < 0:
-            raise ValueError(f"tolerance_ns = {tolerance_ns} must be > 0 and drift_ns = {drift_ns} >= 0")
+    def __init__(self, tolerance_ns: int = DEFAULT_TOLERANCE_NS, drift_ns: int = DEFAULT_DRIFT_NS,
+                 relearn_after: int = DEFAULT_RELEARN_AFTER):
+        if tolerance_ns <= 0 or drift_ns < 0 or relearn_after < 1:
+            raise ValueError(f"tolerance_ns = {tolerance_ns} must be > 0, drift_ns = {drift_ns} >= 0 and "
+                             f"relearn_after = {relearn_after} >= 1")
         self.tolerance_ns = int(tolerance_ns)
         self.drift_ns = int(drift_ns)
+        self.relearn_after = int(relearn_after)
         self._offset: Optional[int] = None
+        self._streak = 0
         self.late = 0  # replies judged late since start
+        self.relearned = 0  # times the offset was learnt again after relearn_after late replies
 
     def reset(self) -> None:
         """Forget the clock offset (after bring-up or a reconfiguration of the reference clock)."""
@@ -46,9 +56,16 @@ class ReplyAgeFilter:
         offset = int(dc_time_ns) - int(received_ns)
         if self._offset is None or offset >= self._offset:
             self._offset = offset
+            self._streak = 0
             return True
         self._offset -= self.drift_ns
         if offset >= self._offset - self.tolerance_ns:
+            self._streak = 0
+            return True
+        self._streak += 1
+        if self._streak >= self.relearn_after:  # the clock stepped: learn it again from this reply
+            self._offset, self._streak = offset, 0
+            self.relearned += 1
             return True
         self.late += 1
         return False
