@@ -252,7 +252,11 @@ class HardwareProcess:
         with self._call_lock:
             if self._conn is None:
                 raise HardwareProcessError(f"hardware process {self.factory} is not running")
-            self._conn.send(("call", name, args))
+            try:
+                self._conn.send(("call", name, args))
+            except OSError:  # the process ended or stop() closed the connection meanwhile (EPIPE, EBADF)
+                code = self._proc.poll() if self._proc is not None else None
+                raise HardwareProcessError(f"hardware process {self.factory} ended (exit code {code})") from None
             reply = self._recv()
         if reply[0] == "error":
             raise reply[1]

@@ -8,6 +8,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 import rospy
 
+from industrial_motion.hardware.process import HardwareProcessError
+
 #: Hz, /diagnostics rate (the diagnostic_aggregator's usual 1 Hz).
 DIAGNOSTICS_RATE = 1.0
 
@@ -38,4 +40,14 @@ def diagnostics_from_status(status) -> DiagnosticArray:
 def publish_diagnostics(hardware, rate=DIAGNOSTICS_RATE):
     """Publish ``/diagnostics`` from ``hardware.status()`` at ``rate`` Hz (a rospy Timer; returns it)."""
     pub = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=10)
-    return rospy.Timer(rospy.Duration(1.0 / rate), lambda _event: pub.publish(diagnostics_from_status(hardware.status())))
+
+    def publish(_event):
+        try:
+            status = hardware.status()
+        except HardwareProcessError:
+            if rospy.is_shutdown() or rospy.core.is_shutdown_requested():
+                return  # the node stops: the hardware process went first
+            raise
+        pub.publish(diagnostics_from_status(status))
+
+    return rospy.Timer(rospy.Duration(1.0 / rate), publish)

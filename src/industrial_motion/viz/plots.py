@@ -439,12 +439,17 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
                          label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f})" if k == 0 else None)
         axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1,
                      label=f"TCP (max {tcp_max * M_TO_MM:.3f} mm)" if k == 0 else None)
+    # The TCP bound applies to the Cartesian motions (a PTP's contract is its joint path: its TCP lag
+    # is the servo lag at speed), as in the report.
+    cartesian = [float(np.max(m.tcp_error)) for m in motions if str(m.motion_type).upper() in ("LIN", "CIRC")]
+    tcp_checked = max(cartesian) if cartesian else 0.0
     for ax, (name, worst, tol, unit, scale) in zip(axes, (
             ("joint following error", fe.max(), following_tolerance, "mdeg", RAD_TO_DEG * 1e3),
-            ("TCP tracking error", tcp_max, tcp_tolerance, "mm", M_TO_MM))):
+            ("TCP tracking error of LIN / CIRC", tcp_checked, tcp_tolerance if cartesian else None, "mm",
+             M_TO_MM))):
         _motion_axis(ax, motions, offsets, gap)
         ax.grid(True, alpha=0.35)
-        ax.set_ylabel(f"{name} [{unit}]")
+        ax.set_ylabel(f"{name.split(' of ')[0]} [{unit}]")
         head = name[0].upper() + name[1:]
         if tol is not None:
             head += f": max {worst * scale:.3g} {unit}, tolerance {tol * scale:.4g} {unit}: {_mark(worst <= tol)}"

@@ -214,8 +214,8 @@ class Tolerances:
         (config/controller.yaml ``path_tolerance``)
     planned_deviation : m, setpoint TCP vs. the ideal line / arc: the planner's Cartesian position
         tolerance (planning.joint_path.DEFAULT_POSITION_TOLERANCE)
-    executed_deviation : m, measured TCP vs. the ideal line / arc; and the TCP tracking error: the
-        demo's acceptance bound (1 mm)
+    executed_deviation : m, measured TCP vs. the ideal line / arc; and the TCP tracking error of LIN /
+        CIRC motions (a PTP is judged by its joint following error): the demo's acceptance bound (1 mm)
     max_jerk : (n,) rad/s^3, the robot's jerk limits (config/robot.yaml ``max_jerk``), or None
     deadline_misses : int, bus cycles allowed to start later than 2 x nominal
     """
@@ -229,9 +229,14 @@ class Tolerances:
     def checks(self, m: "MotionMetrics"):
         """{quantity: (value, bound, passed)} for the numbers of ``m`` that have data (NaN ones are left out)."""
         out = {}
+        # The TCP tracking error (actual vs. set TCP at the same instant) is the servo lag: bounded for
+        # the Cartesian motions, whose path is the contract; a PTP's contract is its joint path (the
+        # following error), and its TCP lag at 1 m/s is several mm on any position-loop drive.
+        cartesian = m.motion_type.upper() in ("LIN", "CIRC")
         for key, value, bound in (("planned deviation", m.planned_deviation_max, self.planned_deviation),
                                   ("executed deviation", m.executed_deviation_max, self.executed_deviation),
-                                  ("TCP tracking error", m.tcp_tracking_max, self.executed_deviation),
+                                  ("TCP tracking error", m.tcp_tracking_max if cartesian else np.nan,
+                                   self.executed_deviation),
                                   ("following error", series_max(m.following_error_max), self.following_error)):
             if np.isfinite(value):
                 out[key] = (float(value), bound, bool(value <= bound))
