@@ -16,6 +16,8 @@ from industrial_motion.srv import PlanMotion, PlanMotionRequest
 
 #: s, one `rostopic echo` (process start-up on a loaded machine + the first message).
 ECHO_TIMEOUT = 300.0
+#: s, the whole stack up (every node advertised its topics) on a loaded machine.
+STARTUP_TIMEOUT = 120.0
 #: Topics the stack must publish (more may be published; every one is echoed).
 EXPECTED = ("/tf", "/tf_static", "/joint_states", "/hardware/status", "/hardware/setpoints", "/diagnostics",
             "/motion_planner/markers", "/arm_controller/follow_joint_trajectory/status",
@@ -29,10 +31,17 @@ class TopicEcho(unittest.TestCase):
         rospy.init_node("topic_echo_test", anonymous=True)
         rospy.wait_for_service("motion_planner/plan_motion", timeout=120.0)
         rospy.wait_for_message("joint_states", rospy.AnyMsg, timeout=60.0)
-        publishers, _, _ = rosgraph.Master("/topic_echo_test").getSystemState()
-        topics = sorted(t for t, nodes in publishers if any(n != rospy.get_name() for n in nodes))
-        for name in EXPECTED:
-            self.assertIn(name, topics)
+        # Every node advertises its topics when it is up (the trajectory server after its hardware is
+        # found): wait for the expected ones, with a generous timeout, rather than for a few of them.
+        deadline = rospy.get_time() + STARTUP_TIMEOUT
+        while True:
+            publishers, _, _ = rosgraph.Master("/topic_echo_test").getSystemState()
+            topics = sorted(t for t, nodes in publishers if any(n != rospy.get_name() for n in nodes))
+            missing = [name for name in EXPECTED if name not in topics]
+            if not missing or rospy.get_time() > deadline:
+                break
+            rospy.sleep(0.2)
+        self.assertEqual(missing, [], f"not published within {STARTUP_TIMEOUT:g} s; published: {topics}")
         echoes = {t: subprocess.Popen(["rostopic", "echo", "-n", "1", "--noarr", t], stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True, env=dict(os.environ)) for t in topics}
         # Wait until every echo has subscribed, then move the robot (feedback, result, setpoints).
