@@ -12,6 +12,7 @@ import rospy
 from sensor_msgs.msg import JointState
 
 from industrial_motion.errors import InvalidInput
+from industrial_motion.hardware.process import HardwareProcessError
 from industrial_motion.msg import CyclePeriods, HardwareStatus, SetpointChunk
 from industrial_motion.ros.conversions import chunk_from_msg, joint_state_to_msg, status_to_msg
 
@@ -61,6 +62,10 @@ class HardwareNode:
             self.rejected_chunks += 1
             rospy.logerr("hardware/setpoints: chunk trajectory_id %d rejected: %s", msg.trajectory_id, exc)
             return
+        except HardwareProcessError:
+            if rospy.is_shutdown() or rospy.core.is_shutdown_requested():
+                return  # a chunk still arriving while the node stops: the hardware process went first
+            raise
         if receipt.delayed:
             rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d; start from rest delayed "
                           "(cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
