@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """trajectory_server through a real actionlib client on sim_hardware: every rejection code, replacement
-mid-motion, cancel mid-LIN, empty-trajectory stop, future start stamp, online speed scaling.
+mid-motion, cancel mid-LIN, empty-trajectory stop, future start stamp, online speed scaling, a burst
+of goals, cancels and commands.
 
 Continuity is checked on the played setpoint stream rebuilt from hardware/setpoints (bridge rule)."""
 import sys
@@ -29,6 +30,8 @@ ACCELERATION_TOLERANCE = 0.05
 #: m, TCP distance from the line during and after a cancelled LIN.
 CANCEL_LINE_TOLERANCE = 0.5e-3
 START = [0.0, 0.0, 0.0, 0.0, 0.5, 0.0]
+#: goals sent in the burst of the concurrency test.
+BURST_GOALS = 40
 
 fixture = None
 
@@ -67,6 +70,15 @@ def played_offset(trajectory_id):
     status = fixture.status
     i = list(status.started_trajectory_ids).index(trajectory_id)
     return status.started_cycles[i] - status.started_first_cycles[i]
+
+
+def cancel_unless_done(handle):
+    """Cancel an actionlib ClientGoalHandle unless its result came already: rospy's actionlib moves a
+    DONE goal back to WAITING_FOR_CANCEL_ACK on cancel() and then waits for a result that never
+    comes again (C++ actionlib ignores such a cancel)."""
+    with handle.comm_state_machine.mutex:
+        if handle.get_comm_state() != actionlib.CommState.DONE:
+            handle.cancel()
 
 
 class TrajectoryServer(unittest.TestCase):
@@ -238,6 +250,38 @@ class TrajectoryServer(unittest.TestCase):
         rospy.loginfo("1.0 s trajectory slowed to speed scaling 0.4 mid-motion played in %.3f s", duration)
         # Slowed after at most half the motion (joint_1 peaks at 1.5 rad/s at 0.5 s): >= 0.5 + 0.5 / 0.4 s.
         self.assertGreater(duration, 1.5)
+
+    # ------------------------------------------------------------------ concurrency
+    def test_goals_cancels_and_commands_in_a_burst_each_get_one_answer(self):
+        """Goals that replace each other every 20-60 ms, cancels and ~command trajectories between them:
+        every goal reaches a terminal state, the last one succeeds and the server still answers.
+
+        (The goal callback runs under actionlib's lock and takes the server's; an answer made while
+        holding the server's lock deadlocked the server here.)"""
+        self.go_to(START)
+        names = fixture.model.joint_names
+        client = actionlib.ActionClient(ACTION, FollowJointTrajectoryAction)
+        self.assertTrue(client.wait_for_server(rospy.Duration(10)))
+        pub = rospy.Publisher("trajectory_server/command", JointTrajectory, queue_size=10)
+        self.assertTrue(wait_for(lambda: pub.get_num_connections() > 0), "command not connected")
+        handles = []
+        for i in range(BURST_GOALS):
+            target = np.add(START, 0.05 * np.sin(i + np.arange(6)))
+            handles.append(client.send_goal(goal_of(names, [point(0.3, target)])))
+            if i % 4 == 1:
+                cancel_unless_done(handles[-2])
+            if i % 5 == 2:
+                pub.publish(JointTrajectory(joint_names=list(names), points=[point(0.3, START)]))
+            rospy.sleep(0.02 * (1 + i % 3))
+        self.assertTrue(wait_for(lambda: all(h.get_comm_state() == actionlib.CommState.DONE for h in handles)),
+                        "goals never answered (index, comm state, status): "
+                        f"{[(i, h.get_comm_state(), h.get_goal_status()) for i, h in enumerate(handles) if h.get_comm_state() != actionlib.CommState.DONE]}")
+        states = [h.get_goal_status() for h in handles]
+        self.assertEqual(states[-1], GoalStatus.SUCCEEDED, handles[-1].get_goal_status_text())
+        self.assertTrue(set(states[:-1]) <= {GoalStatus.PREEMPTED, GoalStatus.RECALLED, GoalStatus.SUCCEEDED},
+                        states)
+        self.assertTrue(fixture.wait_at_rest())
+        self.go_to(START)
 
     # ------------------------------------------------------------------ topics
     def test_command_topic_moves_without_an_action_and_feedback_is_published_for_goals(self):

@@ -567,6 +567,34 @@ def test_a_large_goal_starts_where_the_robot_is_even_when_building_it_takes_long
     assert run.ex.active_goal_id == gid
 
 
+class RecordingLock:
+    """A lock that records whether it is held (the node's lock around the executor)."""
+
+    def __init__(self):
+        self.held = False
+
+    def __enter__(self):
+        assert not self.held
+        self.held = True
+
+    def __exit__(self, *exc):
+        self.held = False
+
+
+@pytest.mark.parametrize("empty", [False, True])
+def test_on_commit_gets_the_goal_id_while_the_lock_is_still_held(empty):
+    # The node registers the goal (its actionlib handle) in on_commit: it must happen before any other
+    # holder of the lock can take the goal's outcome, however soon the goal ends.
+    run = Runner()
+    lock = RecordingLock()
+    seen = []
+    goal = TrajectoryGoal((), ()) if empty else quintic_goal([0.2, 0.0, 0.0], T=0.5)
+    validated = run.ex.validate(goal)
+    gid = run.ex.start(validated, lambda: run.cycle, lock, on_commit=lambda g: seen.append((g, lock.held)))
+    assert seen == [(gid, True)]
+    assert not lock.held
+
+
 def test_a_velocity_peak_between_bus_cycles_is_rejected_naming_joint_time_and_value():
     # A quintic whose velocity peak (15/8 delta/T at T/2) is 2.5e-6 above j1's limit (the check allows
     # 1e-6) and falls half a cycle between two bus samples, which are 4.1e-6 below the peak

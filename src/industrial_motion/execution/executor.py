@@ -279,7 +279,8 @@ class TrajectoryExecutor:
         """:meth:`validate` then :meth:`start` at bus ``cycle``; returns the goal id."""
         return self.start(self.validate(goal), lambda: cycle)
 
-    def start(self, goal: ValidatedGoal, now: Callable[[], int], lock=None) -> int:
+    def start(self, goal: ValidatedGoal, now: Callable[[], int], lock=None,
+              on_commit: Optional[Callable[[int], None]] = None) -> int:
         """Start a validated goal, replacing the running one from ``now() + lead``.
 
         ``now`` returns the current bus cycle. ``lock`` (a context manager, e.g. the node's lock)
@@ -289,6 +290,10 @@ class TrajectoryExecutor:
         while moving, its first cycle is still ahead of the clock read after the build; otherwise
         it is redone from a cycle later by the time the build took (the stream never starts in
         the past; a late start from rest is delayed by the hardware instead).
+
+        ``on_commit(goal_id)`` is called with ``lock`` still held, right after the goal took over:
+        the caller registers the goal there, before any other holder of the lock can take the
+        goal's outcome (:meth:`take_outcomes`), however quickly the goal ends.
 
         Returns
         -------
@@ -306,7 +311,8 @@ class TrajectoryExecutor:
             with lock:
                 stream_now = self.clock.stream_now(now())
                 if goal.empty:
-                    return self._stop_for_empty_goal(stream_now + self.replacement_lead_cycles)
+                    return self._committed(self._stop_for_empty_goal(stream_now + self.replacement_lead_cycles),
+                                           on_commit)
                 bridge = self._replacement_bridge(stream_now, extra)
                 revision = self._revision
             traj, final_position, t_goal = self._goal_trajectory(goal, bridge)
@@ -316,11 +322,17 @@ class TrajectoryExecutor:
                 stream_after = self.clock.stream_now(now())
                 late = stream_after + REBUILD_MARGIN_CYCLES - bridge.cycle
                 if revision == self._revision and (late <= 0 or bridge.at_rest):
-                    return self._commit(goal, bridge, traj, final_position, t_goal)
+                    return self._committed(self._commit(goal, bridge, traj, final_position, t_goal), on_commit)
             extra += max(late, 0) + (stream_after - stream_now)
         raise TrajectoryRejected(
             f"trajectory: its fine interpolation took longer to build than the replacement lead {MAX_BUILDS} times "
             f"(last build {(stream_after - stream_now) * self.period:.3f} s); nothing changed", Code.INVALID_GOAL)
+
+    @staticmethod
+    def _committed(goal_id, on_commit):
+        if on_commit is not None:
+            on_commit(goal_id)
+        return goal_id
 
     def _commit(self, goal: ValidatedGoal, bridge: _Bridge, traj, final_position, t_goal) -> int:
         """Switch to a built goal at ``bridge.cycle``; returns its id."""

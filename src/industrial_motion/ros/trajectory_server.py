@@ -14,9 +14,14 @@
   ``lookahead`` queued.
 * A hardware underrun or fault aborts the active goal; once the hardware is at rest the
   executor restarts from the measured position.
+* Threads: actionlib's goal/cancel callbacks, the topic callbacks and the supervision loop share
+  the node's lock. Lock order: actionlib's lock, then the node's; a holder of the node's lock never
+  calls a goal handle: acceptance, results and feedback are made by :class:`GoalAnswers`'
+  thread in the order queued.
 """
 import threading
 import time
+import traceback
 
 import actionlib
 import numpy as np
@@ -34,6 +39,7 @@ from industrial_motion.msg import (FollowJointTrajectoryAction, FollowJointTraje
                                    JointTrajectoryControllerState, SetpointChunk)
 from industrial_motion.ros.conversions import chunk_to_msg, goal_from_msg, ordered_positions, point_msg
 from industrial_motion.ros.error_codes import outcome_result, trajectory_result
+from industrial_motion.ros.goal_answers import GoalAnswers
 
 #: Hz, supervision loop (tolerance checks, chunk refill, outcomes).
 SUPERVISION_RATE = 200.0
@@ -95,6 +101,7 @@ class TrajectoryServer:
         self._joint_state = None
         self._status = None
         self._handles = {}  # goal id -> actionlib ServerGoalHandle
+        self._answers = GoalAnswers()  # every goal-handle call (the lock order rule)
         self._recovering = False
         self._fault_handled = False
         self._status_sub = rospy.Subscriber("hardware/status", HardwareStatus, self._on_status, queue_size=5)
@@ -162,20 +169,32 @@ class TrajectoryServer:
         return self.executor.validate(goal_from_msg(trajectory_goal, self._start_time(header)))
 
     def _on_goal(self, handle):
+        """actionlib goal callback (actionlib's lock held: see :mod:`.goal_answers` on the lock order)."""
         goal = handle.get_goal()
         try:
             validated = self._validated(goal)
-            gid = self.executor.start(validated, self.clock.now, self._lock)
-            with self._lock:
-                self._send_rows()  # the first chunk first: the acceptance can wait
-                handle.set_accepted()
-                self._handles[gid] = handle
-                self._report_outcomes()
+            self.executor.start(validated, self.clock.now, self._lock, on_commit=lambda gid: self._accept(gid, handle))
         except TrajectoryRejected as exc:
             rospy.logwarn("follow_joint_trajectory goal rejected (%d): %s", exc.result_code, exc)
             handle.set_rejected(trajectory_result(exc), str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 -- a goal is always answered, a bug included
+            rospy.logerr("follow_joint_trajectory goal: internal error:\n%s", traceback.format_exc())
+            error = TrajectoryRejected(f"trajectory_server internal error ({type(exc).__name__}: {exc}); "
+                                       "nothing changed", Code.INVALID_GOAL)
+            handle.set_rejected(trajectory_result(error), str(error))
+            return
+        with self._lock:
+            self._send_rows()  # the acceptance is made once this callback returns (actionlib's lock)
+            self._report_outcomes()
+
+    def _accept(self, gid, handle):
+        """The goal took over in the executor (lock held): its acceptance is queued before any result."""
+        self._handles[gid] = handle
+        self._answers.call(handle.set_accepted)
 
     def _on_cancel(self, handle):
+        """actionlib cancel callback (actionlib's lock held)."""
         with self._lock:
             for gid, h in list(self._handles.items()):
                 if h == handle:
@@ -187,11 +206,12 @@ class TrajectoryServer:
         try:
             validated = self._validated(msg)
             self.executor.start(validated, self.clock.now, self._lock)
-            with self._lock:
-                self._send_rows()
-                self._report_outcomes()
         except TrajectoryRejected as exc:
             rospy.logwarn("~command trajectory rejected (%d): %s", exc.result_code, exc)
+            return
+        with self._lock:
+            self._send_rows()
+            self._report_outcomes()
 
     def _on_scaling(self, msg):
         with self._lock:
@@ -209,17 +229,18 @@ class TrajectoryServer:
             self._chunk_pub.publish(chunk_to_msg(rows, self.joint_names, self.executor.period))
 
     def _report_outcomes(self):
+        """Queue the results of finished goals (lock held; the calls are made by :class:`GoalAnswers`)."""
         for outcome in self.executor.take_outcomes():
             handle = self._handles.pop(outcome.goal_id, None)
             if handle is None:
                 continue
             result = outcome_result(outcome)
             if outcome.status is GoalStatus.SUCCEEDED:
-                handle.set_succeeded(result, outcome.error_string)
+                self._answers.call(handle.set_succeeded, result, outcome.error_string)
             elif outcome.status is GoalStatus.ABORTED:
-                handle.set_aborted(result, outcome.error_string)
+                self._answers.call(handle.set_aborted, result, outcome.error_string)
             else:
-                handle.set_canceled(result, outcome.error_string)
+                self._answers.call(handle.set_canceled, result, outcome.error_string)
 
     def _supervise(self):
         js, status = self._joint_state, self._status
@@ -263,18 +284,21 @@ class TrajectoryServer:
         msg.actual = point_msg(state.actual_position, state.actual_velocity)
         msg.error = point_msg(state.position_error, state.velocity_error)
         self._state_pub.publish(msg)
-        gid = self.executor.active_goal_id
-        handle = self._handles.get(gid)
+        with self._lock:
+            handle = self._handles.get(self.executor.active_goal_id)
         if handle is not None:
             fb = FollowJointTrajectoryFeedback(header=msg.header, joint_names=msg.joint_names, desired=msg.desired,
                                                actual=msg.actual, error=msg.error)
-            handle.publish_feedback(fb)
+            self._answers.call(handle.publish_feedback, fb)
 
     def spin(self):
         """Supervise at SUPERVISION_RATE until shutdown."""
         rate = rospy.Rate(SUPERVISION_RATE)
         while not rospy.is_shutdown():
-            self._supervise()
+            try:
+                self._supervise()
+            except Exception:  # noqa: BLE001 -- supervision must outlive a bug in one cycle, and say it
+                rospy.logerr_throttle(1.0, "trajectory_server: supervision cycle failed:\n%s", traceback.format_exc())
             try:
                 rate.sleep()
             except rospy.ROSInterruptException:
