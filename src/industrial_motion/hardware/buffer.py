@@ -26,7 +26,6 @@ Buffer rules (docs/architecture.md, "the bridge"):
 
 This module is core: no rospy, no message types, time and cycle numbers are arguments.
 """
-import math
 import threading
 from dataclasses import dataclass
 from typing import Optional, Tuple
@@ -35,6 +34,7 @@ import numpy as np
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.hardware.interface import Setpoint, SetpointChunkData
+from industrial_motion.hardware.stop_ramp import SynchronizedStop
 
 #: Relative tolerance when comparing a chunk's period to the buffer's period (dimensionless).
 PERIOD_RELATIVE_TOLERANCE = 1e-6
@@ -333,10 +333,8 @@ class SetpointBuffer:
         """Synchronized stop from ``last`` (lock held): every joint at rest after the same whole
         number of cycles, constant deceleration ``|a_i| <= max_acceleration_i``. The rows queued
         start from a state the robot will not be in: they are discarded."""
-        v0 = last.velocity
-        stop_time = float(np.max(np.abs(v0) / self.max_acceleration))
-        steps = max(1, math.ceil(stop_time / self.period - 1e-9))
-        self._stop = (last.cycle, last.position.copy(), v0.copy(), steps * self.period)
+        self._stop = SynchronizedStop.plan(last.cycle, last.position, last.velocity, self.max_acceleration,
+                                           self.period)
         self._first, self._pos = cycle, self._pos[:0]
         self._vel, self._ids = self._vel[:0], self._ids[:0]
 
@@ -364,12 +362,6 @@ class SetpointBuffer:
             self._underrun = True
             self.underrun_count += 1
         if self._stop is not None:
-            c0, p0, v0, duration = self._stop
-            tau = min((cycle - c0) * self.period, duration)
-            # Constant synchronized deceleration v0/duration (|.| <= max_acceleration per joint).
-            v = v0 * (1.0 - tau / duration)
-            p = p0 + v0 * (tau - tau * tau / (2.0 * duration))
-            if tau >= duration:
-                v = np.zeros_like(v0)
+            p, v = self._stop.sample(cycle)
             return Setpoint(cycle, p, v, 0, self._underrun)
         return Setpoint(cycle, last.position.copy(), np.zeros_like(last.position), 0, self._underrun)
