@@ -14,5 +14,6 @@ acceleration_limit_tolerance: 0.05  # relative (motion_planner's 1 ms plans pass
 position_limit_tolerance: 1.0e-6    # rad
 max_scaling_rate: 2.0        # 1/s, fastest speed-scaling change (further limited by accelerations and jerks)
 max_scaling_acceleration: 20.0  # 1/s^2, the speed scaling follows an S-curve (continuous joint accelerations)
+start_timeout: 2.0           # s, a goal whose first row the hardware has not reported played this long after it was due is aborted
 state_rate: 50.0             # Hz, ~state and action feedback
 action_ns: arm_controller/follow_joint_trajectory

@@ -43,13 +43,31 @@ def print_failures(path):
                 print(f"FAILED {case.get('classname')}.{case.get('name')}:\n{text.strip()[:3000]}")
 
 
+def without_nanobind_leak_report(text):
+    """``text`` without the leak report OMPL's nanobind bindings print at interpreter exit (third-party
+    objects still alive at shutdown, not a test result), replaced by one line."""
+    kept, dropped = [], 0
+    for line in text.splitlines(keepends=True):
+        if line.startswith(("nanobind:", " - leaked", " - ... skipped", "See https://nanobind")):
+            dropped += 1
+        else:
+            kept.append(line)
+    if dropped:
+        kept.append(f"(pytest: {dropped} lines of nanobind's leak report at interpreter exit, from OMPL's bindings, "
+                    "left out)\n")
+    return "".join(kept)
+
+
 def run_pytest(extra):
     xml = os.path.join(RESULTS, "pytest.xml")
     if os.path.exists(xml):
         os.remove(xml)
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--junitxml", xml,
            os.path.join(REPO, "test", "unit")] + extra
-    rc = subprocess.call(cmd, cwd=REPO)
+    proc = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate()
+    rc = proc.returncode
+    sys.stderr.write(without_nanobind_leak_report(err))
     if not os.path.exists(xml):
         return 0, 1, 0
     passed, failed, skipped = junit_counts(xml)

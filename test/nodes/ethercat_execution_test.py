@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A trajectory through trajectory_server -> bridge -> ethercat_master -> virtual drives, then a
-drive fault during a goal: the goal aborts naming the slave, the other joints hold, ~reset
-recovers and a new goal executes. Ground truth for "hold" and the final position: joint_states
+drive fault during a goal: the goal aborts naming the slave, the other joints hold, a goal sent
+while faulted is rejected naming the fault, ~reset recovers and a new goal executes. Ground truth for "hold" and the final position: joint_states
 of the master (actual positions read from the drives' 0x6064)."""
 import sys
 import threading
@@ -11,6 +11,7 @@ import actionlib
 import numpy as np
 import rospy
 import rostest
+from actionlib_msgs.msg import GoalStatus
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -114,6 +115,15 @@ class EthercatExecution(unittest.TestCase):
         others = [k for k in range(6) if k != FAULT_SLAVE - 1]
         np.testing.assert_allclose(self.rec.position()[others], held[others], atol=HOLD_TOLERANCE)
         self.assertTrue(np.all(np.abs(held - target) > 1e-3), "the faulted goal must not have completed")
+        # a goal sent while the hardware is faulted is rejected at once, naming the fault; nothing moves
+        self.execute([0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0)
+        self.assertTrue(self.client.wait_for_result(rospy.Duration(10.0)))
+        self.assertEqual(self.client.get_state(), GoalStatus.REJECTED)
+        result = self.client.get_result()
+        self.assertEqual(result.error_code, -1, result.error_string)
+        self.assertIn("stopped on a fault", result.error_string)
+        self.assertIn("0x2310", result.error_string)
+        np.testing.assert_allclose(self.rec.position()[others], held[others], atol=HOLD_TOLERANCE)
         response = self.reset()
         self.assertTrue(response.success, response.message)
         self.assertTrue(self.rec.wait(lambda: not self.rec.status.fault and

@@ -44,12 +44,14 @@ class TopicEcho(unittest.TestCase):
         self.assertEqual(missing, [], f"not published within {STARTUP_TIMEOUT:g} s; published: {topics}")
         echoes = {t: subprocess.Popen(["rostopic", "echo", "-n", "1", "--noarr", t], stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True, env=dict(os.environ)) for t in topics}
-        # Wait until every echo has subscribed, then move the robot (feedback, result, setpoints).
+        # Wait until every echo has subscribed or already exited (it got its message and unsubscribed),
+        # then move the robot (feedback, result, setpoints).
         master = rosgraph.Master("/topic_echo_test")
         deadline = rospy.get_time() + ECHO_TIMEOUT
         while rospy.get_time() < deadline:
             subscribed = {t for t, nodes in master.getSystemState()[1] if any("rostopic" in n for n in nodes)}
-            if set(topics) <= subscribed:
+            exited = {t for t, proc in echoes.items() if proc.poll() is not None}
+            if set(topics) <= subscribed | exited:
                 break
             rospy.sleep(0.2)
         req = PlanMotionRequest(motion_type=PlanMotionRequest.LIN, relative_position=True, keep_orientation=True,

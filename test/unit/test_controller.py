@@ -627,3 +627,46 @@ def test_a_goal_after_the_stream_clock_stepped_back_past_the_kept_history_starts
     bridge = run.ex._replacement_bridge(run.ex.clock.stream_now(run.cycle), 0)
     assert bridge.cycle == oldest and bridge.at_rest
     np.testing.assert_allclose(bridge.position, run.q)
+
+
+class RefusingHardware(Runner):
+    """A hardware stopped on a fault: it refuses every chunk and never reports a start."""
+
+    def report_starts(self):
+        self.requested.clear()
+
+
+@pytest.mark.parametrize("empty", [False, True])
+def test_a_goal_the_hardware_never_starts_is_aborted_after_start_timeout(empty):
+    config = ControllerConfig(period=PERIOD, start_timeout=0.2)
+    run = RefusingHardware(config=config)
+    goal = TrajectoryGoal((), ()) if empty else quintic_goal([0.3, 0.0, 0.0], T=1.0)
+    gid = run.ex.submit(goal, run.cycle)
+    run.step(150)  # within start_timeout (the start may only be late): nothing reported
+    assert run.outcomes == []
+    run.step(100)
+    assert [(o.goal_id, o.status, o.error_code) for o in run.outcomes] == \
+        [(gid, GoalStatus.ABORTED, Code.PATH_TOLERANCE_VIOLATED)]
+    assert "start_timeout 0.2 s" in run.outcomes[0].error_string
+    assert run.ex.active_goal_id == 0
+
+
+class LateStartHardware(Runner):
+    """A hardware whose goal starts are played ``delay`` cycles late (a late first chunk from rest)."""
+
+    delay = 150
+
+    def report_starts(self):
+        for tid, first in list(self.requested.items()):
+            late = self.delay if tid else 0
+            if first + late <= self.cycle:
+                self.ex.note_start(tid, first, first + late)
+                self.ex.note_cycle_offset(self.cycle, late)
+                del self.requested[tid]
+
+
+def test_a_goal_started_late_within_start_timeout_succeeds():
+    run = LateStartHardware(config=ControllerConfig(period=PERIOD, start_timeout=0.2))
+    gid = run.ex.submit(quintic_goal([0.3, 0.0, 0.0], T=0.5), run.cycle)
+    run.step(1500)
+    assert [(o.goal_id, o.status) for o in run.outcomes] == [(gid, GoalStatus.SUCCEEDED)]

@@ -45,6 +45,11 @@ class ControllerConfig:
     max_scaling_acceleration : float, 1/s^2
         Largest second derivative of the speed-scaling factor for a user change (the factor
         follows an S-curve, so joint accelerations stay continuous).
+    start_timeout : float, s
+        Longest time the hardware may take to report that it played a goal's first row, counted
+        from the cycle that row was due: then the goal is aborted (the hardware refused or never
+        got its setpoints: stopped on a fault, its node gone). Well above the delivery delays of an
+        ordinary host (0.1-0.4 s measured on a loaded 2-core VM).
     """
 
     period: float = 0.001
@@ -62,6 +67,7 @@ class ControllerConfig:
     position_limit_tolerance: float = 1e-6
     max_scaling_rate: float = 2.0
     max_scaling_acceleration: float = 20.0
+    start_timeout: float = 2.0
 
     def __post_init__(self):
         """Reject a non-finite field, a non-positive period / lookahead / chunk / rate, a negative tolerance.
@@ -71,7 +77,8 @@ class ControllerConfig:
         InvalidInput
             Names the field, its value and the bound.
         """
-        positive = ("period", "lookahead", "chunk_duration", "max_scaling_rate", "max_scaling_acceleration")
+        positive = ("period", "lookahead", "chunk_duration", "max_scaling_rate", "max_scaling_acceleration",
+                    "start_timeout")
         for f in self.__dataclass_fields__:
             value = getattr(self, f)
             if not math.isfinite(value):
@@ -104,6 +111,11 @@ class ControllerConfig:
         """Lookahead in cycles (> the longest replacement lead)."""
         longest = int(math.ceil(self.max_start_delay / self.period - 1e-9))
         return max(self.start_delay_cycles + 1, longest + 1, int(round(self.lookahead / self.period)))
+
+    @property
+    def start_timeout_cycles(self):
+        """``start_timeout`` in cycles (>= 1)."""
+        return max(1, int(math.ceil(self.start_timeout / self.period - 1e-9)))
 
     @property
     def chunk_cycles(self):

@@ -36,6 +36,7 @@ from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
 from industrial_motion.execution.config import ControllerConfig
 from industrial_motion.execution.goal import ControllerState, GoalOutcome, GoalStatus, SetpointRows, TrajectoryGoal
+from industrial_motion.execution.history import SetpointHistory
 from industrial_motion.execution.stop import ScalingProfile, feasible_profile
 from industrial_motion.execution.timebase import StreamClock
 from industrial_motion.execution.tolerances import GoalTolerances, goal_reached, goal_violation, path_violation
@@ -103,6 +104,7 @@ class _Motion:
     stop_outcome: Optional[GoalOutcome] = None   # reported when the stop reaches rest (empty goal)
     end_reached_time: Optional[float] = None
     active: bool = True               # goal still waiting for its outcome
+    first_cycle: Optional[int] = None  # stream cycle of the goal's first row (None: a hold)
 
 
 @dataclass(frozen=True)
@@ -126,47 +128,6 @@ class _Bridge:
     scale: float
     scale_rate: float
     at_rest: bool
-
-
-class _History:
-    """Generated setpoint rows, row k at stream cycle ``first + k`` (arrays grown by concatenation)."""
-
-    FIELDS = ("p", "v", "a", "vt", "at", "tau", "s", "ds", "gid")
-
-    def __init__(self, cycle, position, tau, scale):
-        n = len(position)
-        self.first = int(cycle)
-        self.p = np.array([position], dtype=float)
-        self.v, self.a, self.vt, self.at = (np.zeros((1, n)) for _ in range(4))
-        self.tau = np.array([tau], dtype=float)
-        self.s = np.array([scale], dtype=float)
-        self.ds = np.zeros(1)
-        self.gid = np.zeros(1, dtype=np.int64)
-
-    @property
-    def end(self):
-        """Stream cycle of the last row."""
-        return self.first + len(self.s) - 1
-
-    def index(self, cycle):
-        k = int(cycle) - self.first
-        return k if 0 <= k < len(self.s) else None
-
-    def append(self, **rows):
-        for name in self.FIELDS:
-            setattr(self, name, np.concatenate([getattr(self, name), rows[name]]))
-
-    def truncate_after(self, cycle):
-        k = int(cycle) - self.first + 1
-        for name in self.FIELDS:
-            setattr(self, name, getattr(self, name)[:max(k, 1)])
-
-    def trim_before(self, cycle):
-        k = min(int(cycle) - self.first, len(self.s) - 1)
-        if k > 0:
-            for name in self.FIELDS:
-                setattr(self, name, getattr(self, name)[k:])
-            self.first += k
 
 
 class TrajectoryExecutor:
@@ -209,7 +170,7 @@ class TrajectoryExecutor:
                                "finite values, rad")
         stream = self.clock.stream_now(cycle)
         t = stream * self.period
-        self._hist = _History(stream, position, t, self._scale_target)
+        self._hist = SetpointHistory(stream, position, t, self._scale_target)
         self._scaling = _Scaling(stream, t, ScalingProfile.constant(self._scale_target))
         self._motion = _Motion(0, _Hold(position, t), GoalTolerances.defaults(len(self.joint_names), self.config),
                                final_position=position, start_time=t, active=False)
@@ -343,7 +304,8 @@ class TrajectoryExecutor:
         h.truncate_after(bridge.cycle)
         h.vt[-1], h.at[-1], h.tau[-1] = bridge.path_velocity, bridge.path_acceleration, bridge.time
         h.s[-1], h.ds[-1] = bridge.scale, bridge.scale_rate
-        self._motion = _Motion(gid, traj, goal.tolerances, final_position=final_position, start_time=t_goal)
+        self._motion = _Motion(gid, traj, goal.tolerances, final_position=final_position, start_time=t_goal,
+                               first_cycle=bridge.cycle)
         self._start_scaling(bridge.cycle, self._scale_target, self.config.max_scaling_rate,
                             self.config.max_scaling_acceleration)
         return gid
@@ -440,6 +402,7 @@ class TrajectoryExecutor:
                                             "stopped along the path (empty trajectory)"))
         self._motion.goal_id = gid
         self._motion.active = True
+        self._motion.first_cycle = cycle
         return gid
 
     def cancel(self, goal_id, cycle):
@@ -505,7 +468,8 @@ class TrajectoryExecutor:
 
         The desired state is that of the row the hardware played at ``cycle``; while the start of
         that row's trajectory is not reported yet, nothing is checked (the hardware may still hold
-        before a delayed start). Path tolerance violated -> ABORTED PATH_TOLERANCE_VIOLATED and a
+        before a delayed start), unless the goal's first row is ``start_timeout`` overdue: then the
+        goal is ABORTED (the hardware never played it). Path tolerance violated -> ABORTED PATH_TOLERANCE_VIOLATED and a
         stop along the path. After the end: within goal tolerance -> SUCCEEDED; not within
         ``goal_time_tolerance`` after the end -> ABORTED GOAL_TOLERANCE_VIOLATED. Outcomes are
         queued for :meth:`take_outcomes`.
@@ -519,13 +483,25 @@ class TrajectoryExecutor:
         h = self._hist
         k = h.index(stream)
         motion = self._motion
-        if played.confirmed and k is not None:
+        if motion.active and self._start_overdue(stream):
+            self.abort(cycle, Code.PATH_TOLERANCE_VIOLATED,
+                       f"the hardware did not play the first setpoint of goal {motion.goal_id} within "
+                       f"start_timeout {self.config.start_timeout:g} s (it refused or never received the "
+                       "setpoints: see hardware/status)")
+        elif played.confirmed and k is not None:
             if motion.stopping:
                 self._check_stopped(k)
             elif motion.active and int(h.gid[k]) == motion.goal_id:
                 self._check_tolerances(cycle, stream, k, p, q, qd)
         h.trim_before(stream - HISTORY_BEHIND_CYCLES)
         return state
+
+    def _start_overdue(self, stream):
+        """True when the active goal's first row was due ``start_timeout`` before stream cycle
+        ``stream`` and the hardware has not reported playing it."""
+        motion = self._motion
+        return (motion.first_cycle is not None and stream - motion.first_cycle > self.config.start_timeout_cycles
+                and not self.clock.started(motion.goal_id))
 
     def _check_stopped(self, k):
         """Report the outcome of a stop that waits for rest (empty goal) once row ``k`` is at rest."""

@@ -67,11 +67,11 @@ class HardwareNode:
                 return  # a chunk still arriving while the node stops: the hardware process went first
             raise
         if receipt.delayed:
-            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d; start from rest delayed "
-                          "(cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
+            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played; start from rest "
+                          "delayed (cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
         elif receipt.late:
-            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived at cycle %d: rows for played cycles "
-                          "skipped", msg.first_cycle + receipt.cycle_offset, receipt.played_cycle)
+            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played: rows for played "
+                          "cycles skipped", msg.first_cycle + receipt.cycle_offset, receipt.played_cycle)
 
     def _loop(self, rate_hz, publish):
         rate = rospy.Rate(rate_hz)

@@ -148,13 +148,14 @@ class MoveRunner:
         t_send = rospy.get_time()
         client.send_goal(FollowJointTrajectoryGoal(trajectory=res.trajectory))
         if not client.wait_for_result(rospy.Duration(args.timeout)):
-            print(f"result: no result within {args.timeout:g} s")
+            client.cancel_goal()  # the motion must not go on without the one who asked for it
+            print(f"result: no result within {args.timeout:g} s; goal cancelled")
             return 1
         t_done = rospy.get_time()
         rospy.sleep(RECORD_TAIL)
         q_recorded = recorder.stop()
         result = client.get_result()
-        print(f"result: {RESULT_NAMES.get(result.error_code, '?')} ({result.error_code}) {result.error_string}")
+        print(f"result: {RESULT_NAMES.get(result.error_code, '?')} ({result.error_code}) {result.error_string}".rstrip())
         print(f"duration: {t_done - t_send:.3f} s executed (planned {res.trajectory_duration:.3f} s)")
         analysis.join()
         if analysis.model is None:

@@ -164,7 +164,16 @@ class TrajectoryServer:
         return self.executor.clock.stream_now(self.clock.cycle_at(header.stamp.to_sec())) * self.executor.period
 
     def _validated(self, trajectory_goal):
-        """Convert and validate a goal or JointTrajectory message (no lock, no clock read)."""
+        """Convert and validate a goal or JointTrajectory message (no lock, no clock read).
+
+        Raises TrajectoryRejected also while the hardware is stopped on a fault (it refuses setpoints
+        until it is reset; joint_trajectory_controller likewise rejects goals while not running).
+        """
+        status = self._status
+        if status.fault:
+            raise TrajectoryRejected(f"hardware ({status.hardware}) is stopped on a fault: {status.fault_message}; "
+                                     "nothing moves until it is reset (its ~reset service, e.g. rosservice call /ethercat_master/reset)",
+                                     Code.INVALID_GOAL)
         header = trajectory_goal.trajectory.header if hasattr(trajectory_goal, "trajectory") else trajectory_goal.header
         return self.executor.validate(goal_from_msg(trajectory_goal, self._start_time(header)))
 
