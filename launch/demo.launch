@@ -32,7 +32,9 @@
 
   <!-- set (hardware/setpoints: the 1 kHz chunks) and actual (joint_states) values, bus status, every measured
        bus cycle period (hardware/cycle_periods), controller state -->
+  <!-- results_dir is made first (rosbag cannot open its bag in a directory that does not exist) -->
   <node if="$(arg record)" pkg="rosbag" type="record" name="demo_record" output="log"
+        launch-prefix="bash -c 'mkdir -p &quot;$(arg results_dir)&quot; &amp;&amp; exec &quot;$0&quot; &quot;$@&quot;'"
         args="--tcpnodelay -O $(arg results_dir)/demo.bag joint_states hardware/setpoints hardware/status hardware/cycle_periods trajectory_server/state"/>
 
   <node if="$(arg rviz)" pkg="industrial_motion" type="snapshot" name="snapshot" output="log">

@@ -117,3 +117,12 @@ def test_ptp_to_a_pose_goal_ends_at_that_pose(setup):
     goal = fk(model, goal_q)
     plan = gens[MotionType.PTP].generate(MotionRequest(MotionType.PTP, Q0, base_M_goal=goal))
     np.testing.assert_allclose(fk(model, plan.trajectory.positions[-1]), goal, atol=1e-6)
+
+
+def test_a_requested_planner_that_was_not_needed_is_named_in_the_detail(setup):
+    # A collision-free direct joint segment is taken as it is: the requested sampling planner never runs.
+    model, gens = setup
+    plan = gens[MotionType.PTP].generate(MotionRequest(MotionType.PTP, Q0, goal_position=Q0 + 0.2,
+                                                       planner_id="RRTstar"))
+    assert "planner straight (the direct joint segment is collision-free: planner_id 'RRTstar' was not run)" \
+        in plan.detail

@@ -309,7 +309,9 @@ class PtpGenerator(TrajectoryGenerator):
         else:
             result = planner.plan(info.start_position, base_M_goal=info.base_M_goal, **kwargs)
         positions = result.densify(self.config.ptp_max_joint_step)
-        detail = (f"planner {result.planner}, {len(result.waypoints)} vertices, "
+        unused = (f" (the direct joint segment is collision-free: planner_id '{request.planner_id}' was not run)"
+                  if request.planner_id and result.planner == "straight" else "")
+        detail = (f"planner {result.planner}{unused}, {len(result.waypoints)} vertices, "
                   f"{result.planning_time * 1e3:.1f} ms sampling")
         return positions, None, None, detail
 
