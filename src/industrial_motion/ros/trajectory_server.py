@@ -45,6 +45,10 @@ from industrial_motion.ros.goal_answers import GoalAnswers
 SUPERVISION_RATE = 200.0
 #: s, how long to wait for the hardware's first status and joint state at start-up.
 HARDWARE_WAIT_TIMEOUT = 30.0
+#: s, how long a goal waits for a hardware/status without fault when the latest one reports a fault (a
+#: reset may have cleared it a moment ago: statuses come at 100 Hz), and the poll period of that wait.
+STATUS_WAIT = 0.5
+STATUS_POLL = 0.001
 #: Result code used when the hardware stopped the motion (underrun, drive fault): the robot left
 #: the commanded path, the closest control_msgs code.
 HARDWARE_STOP_RESULT_CODE = Code.PATH_TOLERANCE_VIOLATED
@@ -154,6 +158,13 @@ class TrajectoryServer:
         self.executor.note_cycle_offset(status.cycle, status.cycle_offset)
         self.executor.note_delivery_margin(status.delivery_margin_min)
 
+    def _status_without_fault(self, wait):
+        """The latest hardware/status once it reports no fault, or after ``wait`` s."""
+        deadline = time.monotonic() + wait
+        while self._status.fault and time.monotonic() < deadline:
+            time.sleep(STATUS_POLL)
+        return self._status
+
     def _on_joint_state(self, msg):
         self._joint_state = msg
 
@@ -170,6 +181,8 @@ class TrajectoryServer:
         until it is reset; joint_trajectory_controller likewise rejects goals while not running).
         """
         status = self._status
+        if status.fault:  # a reset may have cleared it a moment ago: give the statuses in flight time
+            status = self._status_without_fault(STATUS_WAIT)
         if status.fault:
             raise TrajectoryRejected(f"hardware ({status.hardware}) is stopped on a fault: {status.fault_message}; "
                                      "nothing moves until it is reset (its ~reset service, e.g. rosservice call /ethercat_master/reset)",
