@@ -156,10 +156,18 @@ def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
     assert counts == 5000
     text = fig.axes[0].texts[0].get_text()
     assert "max" in text and "1400.00" in text
-    assert fig.axes[0].get_title().endswith("0 deadline misses, tolerance 0: PASS")
-    periods[200] = 2.5e-3
-    assert plots.cycle_histogram_figure(periods, 1e-3).axes[0].get_title().endswith("1 deadline misses, tolerance 0: FAIL")
+    assert fig.axes[0].get_title().endswith("0 deadline misses (counted)")
     _png_ok(plots.plot_cycle_histogram(periods, 1e-3, str(tmp_path / "cycle.png"), dpi=60))
+
+
+def test_cycle_histogram_counts_deadline_misses_and_judges_only_the_longest_period_against_the_bus_timeout():
+    periods = np.full(1000, 1e-3)
+    periods[[10, 20]] = 2.5e-3, 0.15                    # two deadline misses, a 150 ms host stall: survived
+    title = plots.cycle_histogram_figure(periods, 1e-3, bus_timeout=0.2).axes[0].get_title()
+    assert "2 deadline misses (counted)" in title and title.endswith("longest period 150 ms, bus timeout 200 ms: PASS")
+    periods[30] = 0.25                                  # longer than the bus timeout: the bus was down
+    title = plots.cycle_histogram_figure(periods, 1e-3, bus_timeout=0.2).axes[0].get_title()
+    assert title.endswith("longest period 250 ms, bus timeout 200 ms: FAIL")
 
 
 def test_bad_inputs_are_rejected_naming_the_field():

@@ -207,3 +207,109 @@ def test_peak_jerk_and_the_tolerance_checks_mark_each_number(model, tmp_path):
     assert "FAIL: TCP tracking error" in md and "following error 0.05 rad > 0.02 rad" in md
     assert "## Tolerances" in md and "## Bus cycle: PASS" in md
     assert Tolerances().checks(m)["following error"][2] is True       # 0.05 rad < the default 0.1 rad
+
+
+def _lagging_motion(model, motion_type, lag=200):
+    """MotionMetrics of a SUCCESSFUL ``motion_type`` whose actual lags the set by ``lag`` ms (200 ms: TCP error
+    > 10 mm, following error well inside 0.1 rad; 0: the actual is 10 µrad off the set, a few µm at the TCP)."""
+    t = 50.0 + 0.001 * np.arange(1500)
+    s = np.linspace(0.0, 1.0, len(t))[:, None]
+    q_set = np.array([-0.6, 0.7, 0.1, 0.0, 0.7, -0.6]) + s * np.array([0.5, -0.2, 0.15, 0.1, 0.2, 0.3])
+    q_act = np.vstack([np.repeat(q_set[:1], lag, axis=0), q_set[:len(t) - lag]]) if lag else q_set + 1e-5
+    rec = _record(model, q_set, t, IdealGeometry("none", np.zeros(3), np.zeros(3)))
+    rec = MotionRecord(**{**rec.__dict__, "name": motion_type.lower(), "motion_type": motion_type})
+    return motion_metrics(model, rec, t, q_set, t, q_act)
+
+
+def _quiet_cycles(**counters):
+    """CycleReport of 1000 nominal 1 ms cycles, status counters overridden by ``counters`` ((2,) series)."""
+    series = {"deadline_misses": [0, 0], "lost_frames": [0, 0], "underrun_count": [0, 0], **counters}
+    return cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.full(1000, 0.001), **series)
+
+
+def test_a_ptp_is_judged_by_its_following_error_and_shows_its_tcp_tracking_error_as_not_judged(model, tmp_path):
+    from industrial_motion.viz.report import NOT_JUDGED_MARK, TCP_TRACKING, Tolerances, motion_summary
+
+    ptp, lin = _lagging_motion(model, "PTP"), _lagging_motion(model, "LIN")
+    tol = Tolerances()
+    assert ptp.tcp_tracking_max > 10 * tol.executed_deviation          # far over the 1 mm bound ...
+    assert TCP_TRACKING not in tol.checks(ptp) and tol.not_judged(ptp) == (TCP_TRACKING,)
+    assert tol.passed(ptp)                                             # ... but a PTP is judged by its joints
+    assert tol.checks(lin)[TCP_TRACKING][2] is False and tol.not_judged(lin) == () and not tol.passed(lin)
+    md = open(write_report(str(tmp_path), [ptp, lin], _quiet_cycles(), tolerances=tol)[0]).read()
+    rows = {r.split(" | ")[0].lstrip("| "): r for r in md.splitlines() if r.startswith("| ptp |") or r.startswith("| lin |")}
+    tracking = f"{ptp.tcp_tracking_max * 1e6:.3f}"
+    assert f"| ({tracking}){NOT_JUDGED_MARK} |" in rows["ptp"] and "| PASS |" in rows["ptp"]
+    assert f"| {lin.tcp_tracking_max * 1e6:.3f} |" in rows["lin"] and "FAIL: TCP tracking error" in rows["lin"]
+    assert f"\n{NOT_JUDGED_MARK} Shown in parentheses, not judged: a PTP is judged by its joint following error" in md
+    assert "| executed deviation from the ideal line / arc and TCP tracking error of LIN / CIRC (demo acceptance" in md
+    entry = motion_summary(ptp, tol)
+    assert set(entry["checks"]) == {"following error"} and entry["checks"]["following error"]["passed"] is True
+    assert entry["not_judged"] == [TCP_TRACKING] and entry["passed"] is True
+    assert entry["tcp_tracking_max"] == pytest.approx(ptp.tcp_tracking_max)
+    entry = motion_summary(lin, tol)
+    assert entry["checks"][TCP_TRACKING] == {"value": pytest.approx(lin.tcp_tracking_max), "bound": 1e-3,
+                                             "passed": False}
+    assert entry["not_judged"] == [] and entry["passed"] is False
+
+
+def test_every_number_shown_next_to_a_pass_is_within_its_stated_bound(model, tmp_path):
+    from industrial_motion.viz.report import Tolerances
+
+    tol = Tolerances()
+    metrics = [_lagging_motion(model, "PTP"), _lagging_motion(model, "LIN"), _lagging_motion(model, "CIRC", lag=0)]
+    md = open(write_report(str(tmp_path), metrics, _quiet_cycles(), tolerances=tol)[0]).read()
+    lines = md.splitlines()
+    first = lines.index("## Motions") + 2
+    last = first + next(k for k, line in enumerate(lines[first:]) if not line.startswith("|"))
+
+    def table_cells(line):
+        return [c.strip() for c in line.strip("|").split("|")]
+
+    header, rows = table_cells(lines[first]), [table_cells(r) for r in lines[first + 2:last]]
+    bounds_um = {"planned dev. [µm]": tol.planned_deviation * 1e6, "executed dev. [µm]": tol.executed_deviation * 1e6,
+                 "TCP tracking error [µm]": tol.executed_deviation * 1e6}
+    fe_column = next(h for h in header if h.startswith("max following error"))
+    judged = 0
+    for row in rows:
+        cells = dict(zip(header, row))
+        if cells["checks"] != "PASS":
+            continue
+        for column, bound in bounds_um.items():
+            if re.fullmatch(r"[0-9.]+", cells[column]):          # a shown, judged number (not n/a, not "(...)†")
+                assert float(cells[column]) <= bound, (cells["motion"], column, cells[column])
+                judged += 1
+        assert all(float(e) <= np.rad2deg(tol.following_error) * 1e3 for e in cells[fe_column].split(" / "))
+    assert [r[4] for r in rows][0::2] == ["PASS", "PASS"] and rows[1][4].startswith("FAIL: TCP tracking error")
+    assert judged == 1 and re.fullmatch(r"\([0-9.]+\)†", rows[0][10])   # the CIRC's tracking; the PTP's is "(...)†"
+
+
+def test_the_bus_survives_host_stalls_and_fails_on_a_fault_an_underrun_or_a_gap_over_the_bus_timeout(model, tmp_path):
+    from industrial_motion.viz.report import Tolerances, cycle_summary, tolerances_for
+
+    tol = tolerances_for(model, None, {"bus_timeout": 0.2})
+    assert tol.bus_timeout == 0.2 and Tolerances().bus_timeout == 0.2     # config/ethercat.yaml's default
+    # deadline misses, lost frames and a 150 ms stall: counted and shown, the bus passes
+    stalled = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.r_[np.full(997, 0.001), 0.0035, 0.15, 0.0025],
+                           deadline_misses=[0, 4], lost_frames=[0, 7], underrun_count=[0, 0])
+    assert stalled.deadline_misses == 3 and tol.bus_passed(stalled)
+    entry = cycle_summary(stalled, tol)
+    assert entry["passed"] is True and entry["verdict"] == "PASS" and entry["failures"] == []
+    assert entry["checks"]["longest cycle period"] == {"value": 0.15, "bound": 0.2, "passed": True}
+    assert (entry["deadline_misses"], entry["hardware_deadline_misses"], entry["lost_frames"]) == (3, 4, 7)
+    md = open(write_report(str(tmp_path / "stall"), [], stalled, tolerances=tol)[0]).read()
+    assert "## Bus cycle: PASS" in md and "| deadline misses (period > 2 × nominal) | 3 |" in md
+    assert "| lost frames | 7 |" in md and "counted, not judged" in md
+    assert "| bus: longest cycle period (bus_timeout of config/ethercat.yaml" in md and "| 200 ms |" in md
+    # a fault, an underrun, a gap longer than the bus timeout: each fails the bus and says why
+    faulted = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.full(1000, 0.001), deadline_misses=[0, 0],
+                           lost_frames=[0, 0], underrun_count=[0, 0], faults=("j3_drive: FAULT 0x8611",))
+    underrun = _quiet_cycles(underrun_count=[2, 5])
+    down = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.r_[np.full(999, 0.001), 0.25],
+                        deadline_misses=[0, 1], lost_frames=[0, 0], underrun_count=[0, 0])
+    for cycles, failure in ((faulted, "faults 1 > 0"), (underrun, "setpoint underruns 3 > 0"),
+                            (down, "longest cycle period 250 ms > 200 ms")):
+        entry = cycle_summary(cycles, tol)
+        assert entry["passed"] is False and entry["failures"] == [failure] and entry["verdict"] == "FAIL: " + failure
+        md = open(write_report(str(tmp_path / "fail"), [], cycles, tolerances=tol)[0]).read()
+        assert f"## Bus cycle: FAIL: {failure}" in md and f"; bus cycle: FAIL: {failure}" in md

@@ -37,6 +37,7 @@ METHOD_COLORS = ("#1f5fbf", "#e8590c", "#2f9e44", "#7048e8", "#c2255c")
 RAD_TO_DEG = 180.0 / np.pi
 M_TO_MM = 1e3
 S_TO_US = 1e6
+S_TO_MS = 1e3
 
 
 def _figure(width_in, height_in):
@@ -477,15 +478,17 @@ def cycle_statistics(periods):
             "max": float(p.max()), "p99": float(np.percentile(p, 99)), "p99.9": float(np.percentile(p, 99.9))}
 
 
-def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", miss_factor=2.0, allowed_misses=0):
+def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", miss_factor=2.0, bus_timeout=None):
     """Histogram of measured bus cycle periods with the nominal period and statistics.
 
     Parameters
     ----------
     periods : (K,) s, time between consecutive cycle starts
     nominal_period : float, s (e.g. 0.001)
-    miss_factor : a period longer than this x nominal is a deadline miss (dashed line)
-    allowed_misses : int, the title marks PASS when there are at most this many
+    miss_factor : a period longer than this x nominal is a deadline miss (dotted line); deadline misses
+        are counted in the title, not judged (a host stall the bus survives)
+    bus_timeout : s, the longest period allowed (the bus timeout): the title compares the longest
+        period with it and marks PASS / FAIL; None = no mark
 
     Returns
     -------
@@ -503,8 +506,12 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", mi
                label=f"nominal {nominal_period * S_TO_US:.0f} µs")
     misses = int(np.count_nonzero(p > miss_factor * nominal_period))
     ax.axvline(miss_factor * nominal_period * S_TO_US, color=FAIL_COLOR, lw=1.2, ls=":",
-               label=f"deadline miss beyond {miss_factor:g} × nominal")
-    title += f": {misses} deadline misses, tolerance {allowed_misses}: {_mark(misses <= allowed_misses)}"
+               label=f"deadline miss beyond {miss_factor:g} × nominal (counted, not judged)")
+    title += f"\n{misses} deadline misses (counted)"
+    passed = bus_timeout is None or stats["max"] <= bus_timeout
+    if bus_timeout is not None:
+        title += (f"; longest period {stats['max'] * S_TO_MS:.3g} ms, bus timeout {bus_timeout * S_TO_MS:.3g} ms: "
+                  f"{_mark(passed)}")
     text = "\n".join([f"cycles  {stats['count']}",
                       f"mean    {stats['mean'] * S_TO_US:9.2f} µs",
                       f"std     {stats['std'] * S_TO_US:9.2f} µs",
@@ -517,15 +524,15 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", mi
     ax.set_ylabel("count")
     ax.grid(True, alpha=0.35)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(title, fontsize=10, color="black" if misses <= allowed_misses else FAIL_COLOR)
+    ax.set_title(title, fontsize=10, color="black" if passed else FAIL_COLOR)
     fig.tight_layout()
     return fig
 
 
 def plot_cycle_histogram(periods, nominal_period, filename, title="Bus cycle period", miss_factor=2.0,
-                         allowed_misses=0, dpi=DPI):
+                         bus_timeout=None, dpi=DPI):
     """Write :func:`cycle_histogram_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(cycle_histogram_figure(periods, nominal_period, title, miss_factor, allowed_misses), filename, dpi)
+    return _save(cycle_histogram_figure(periods, nominal_period, title, miss_factor, bus_timeout), filename, dpi)
 
 
 __all__: Sequence[str] = [

@@ -13,7 +13,10 @@ plots draw), over the motion's window [goal sent, result received]:
 - *following error* per joint: max |q_actual(t) - q_set(t)| (rad);
 - *peak jerk* per joint: max |d(acceleration)/dt| of the planned trajectory (rad/s^3).
 
-:class:`Tolerances` holds the bound each number is judged against (the pass/fail marks).
+:class:`Tolerances` holds the bound each number is judged against (the pass/fail marks). A PTP is
+judged by its joint following error, a LIN / CIRC also by its TCP path (deviation and tracking error);
+the bus by faults, underruns and the longest cycle period against the bus timeout, while deadline
+misses and late / lost frames (host stalls the bus survives) are counted and shown, never judged.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from industrial_motion.ethercat.config import DEFAULT_BUS_TIMEOUT
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
 from industrial_motion.viz.series import motion_series, series_max
@@ -203,6 +207,23 @@ class MotionMetrics:
     def succeeded(self):
         return self.result_code == FollowJointTrajectoryErrorCode.SUCCESSFUL
 
+    @property
+    def is_cartesian(self):
+        """True for a LIN / CIRC (:data:`CARTESIAN_MOTION_TYPES`): its TCP path is judged."""
+        return self.motion_type.upper() in CARTESIAN_MOTION_TYPES
+
+
+#: Motion types whose TCP path is their contract: judged by the TCP tracking error (and the deviation
+#: from their ideal line / arc). A PTP's contract is its joint path (the following error); its TCP lags
+#: the set TCP by the servo lag at speed, several mm on any position-loop drive.
+CARTESIAN_MOTION_TYPES = ("LIN", "CIRC")
+#: Name of the TCP tracking check (Tolerances.checks, summary.json).
+TCP_TRACKING = "TCP tracking error"
+#: Names of the bus checks that count events (Tolerances.bus_checks): none is allowed.
+BUS_FAULTS, BUS_UNDERRUNS = "faults", "setpoint underruns"
+#: Name of the bus check of the longest measured cycle period against the bus timeout.
+LONGEST_PERIOD = "longest cycle period"
+
 
 @dataclass(frozen=True)
 class Tolerances:
@@ -217,25 +238,25 @@ class Tolerances:
     executed_deviation : m, measured TCP vs. the ideal line / arc; and the TCP tracking error of LIN /
         CIRC motions (a PTP is judged by its joint following error): the demo's acceptance bound (1 mm)
     max_jerk : (n,) rad/s^3, the robot's jerk limits (config/robot.yaml ``max_jerk``), or None
-    deadline_misses : int, bus cycles allowed to start later than 2 x nominal
+    bus_timeout : s, the longest measured bus cycle period allowed: the EtherCAT master's
+        ``bus_timeout`` (config/ethercat.yaml), the time without valid process data after which the
+        bus is down. Shorter gaps (deadline misses, late or lost frames: host stalls) are survived:
+        counted and shown, never a failure by themselves.
     """
 
     following_error: float = 0.1
     planned_deviation: float = 1e-5
     executed_deviation: float = 1e-3
     max_jerk: Optional[np.ndarray] = None
-    deadline_misses: int = 0
+    bus_timeout: float = DEFAULT_BUS_TIMEOUT
 
     def checks(self, m: "MotionMetrics"):
-        """{quantity: (value, bound, passed)} for the numbers of ``m`` that have data (NaN ones are left out)."""
+        """{quantity: (value, bound, passed)} for the numbers of ``m`` that have data (NaN ones are left out)
+        and are judged for its type (the TCP tracking error only for a LIN / CIRC: :meth:`not_judged`)."""
         out = {}
-        # The TCP tracking error (actual vs. set TCP at the same instant) is the servo lag: bounded for
-        # the Cartesian motions, whose path is the contract; a PTP's contract is its joint path (the
-        # following error), and its TCP lag at 1 m/s is several mm on any position-loop drive.
-        cartesian = m.motion_type.upper() in ("LIN", "CIRC")
         for key, value, bound in (("planned deviation", m.planned_deviation_max, self.planned_deviation),
                                   ("executed deviation", m.executed_deviation_max, self.executed_deviation),
-                                  ("TCP tracking error", m.tcp_tracking_max if cartesian else np.nan,
+                                  (TCP_TRACKING, m.tcp_tracking_max if m.is_cartesian else np.nan,
                                    self.executed_deviation),
                                   ("following error", series_max(m.following_error_max), self.following_error)):
             if np.isfinite(value):
@@ -245,17 +266,42 @@ class Tolerances:
             out["peak jerk / limit"] = (float(ratio.max()), 1.0, bool(ratio.max() <= 1.0 + JERK_LIMIT_SLACK))
         return out
 
+    @staticmethod
+    def not_judged(m: "MotionMetrics"):
+        """Names of the numbers of ``m`` that are measured and shown but not judged: the TCP tracking
+        error of a PTP (judged by its joint following error instead)."""
+        return (TCP_TRACKING,) if not m.is_cartesian and np.isfinite(m.tcp_tracking_max) else ()
+
+    def passed(self, m: "MotionMetrics"):
+        """True when ``m`` was SUCCESSFUL and every one of its :meth:`checks` passed."""
+        return m.succeeded and all(ok for _, _, ok in self.checks(m).values())
+
+    def bus_checks(self, c: "CycleReport"):
+        """{quantity: (value, bound, passed)} of the bus: faults (bus or drive: distinct fault messages),
+        setpoint underruns (count) and the longest measured cycle period (s) against :attr:`bus_timeout`
+        (left out when no period was measured). Deadline misses and late / lost frames are not judged."""
+        out = {BUS_FAULTS: (len(c.faults), 0, not c.faults), BUS_UNDERRUNS: (c.underruns, 0, c.underruns == 0)}
+        if np.isfinite(c.period_max):
+            out[LONGEST_PERIOD] = (c.period_max, self.bus_timeout, bool(c.period_max <= self.bus_timeout))
+        return out
+
+    def bus_passed(self, c: "CycleReport"):
+        """True when every one of the :meth:`bus_checks` of ``c`` passed."""
+        return all(ok for _, _, ok in self.bus_checks(c).values())
+
 
 #: Relative slack on the jerk limit: the finite-difference jerk of a jerk-limited plan sits on the limit.
 JERK_LIMIT_SLACK = 0.02
 
 
-def tolerances_for(model, controller_config=None):
-    """:class:`Tolerances` of ``model`` (its max_jerk) and the controller's path tolerance (dict of
-    config/controller.yaml, or None for the defaults)."""
+def tolerances_for(model, controller_config=None, ethercat_config=None):
+    """:class:`Tolerances` of ``model`` (its max_jerk), the controller's path tolerance (dict of
+    config/controller.yaml) and the bus timeout (dict of config/ethercat.yaml); None = the defaults."""
     path_tol = float((controller_config or {}).get("path_tolerance", Tolerances.following_error))
+    bus_timeout = float((ethercat_config or {}).get("bus_timeout", Tolerances.bus_timeout))
     jerk = np.asarray(model.limits.max_jerk, float)
-    return Tolerances(following_error=path_tol, max_jerk=jerk if np.all(np.isfinite(jerk)) else None)
+    return Tolerances(following_error=path_tol, max_jerk=jerk if np.all(np.isfinite(jerk)) else None,
+                      bus_timeout=bus_timeout)
 
 
 def mark(passed):
@@ -402,16 +448,35 @@ def _s(x):
     return "n/a" if not np.isfinite(x) else f"{x:.3f}"
 
 
-def _checks_text(checks):
-    """"PASS" or "FAIL: <quantity> <value> > <bound>; ..." of Tolerances.checks."""
-    failed = [(k, v, b) for k, (v, b, ok) in checks.items() if not ok]
-    if not failed:
-        return mark(True)
+#: Marks a number that is shown but not judged (Tolerances.not_judged); the footnote says why.
+NOT_JUDGED_MARK = "†"
+NOT_JUDGED_NOTE = (f"{NOT_JUDGED_MARK} Shown in parentheses, not judged: a PTP is judged by its joint following "
+                   "error; its TCP lags the set TCP by the servo lag along the joint path (several mm at speed). "
+                   "The TCP tracking error is judged for LIN / CIRC only.")
 
-    def fmt(k, x):
-        return f"{x:.2f}" if k.startswith("peak jerk") else (f"{x:.4g} rad" if k == "following error"
-                                                             else f"{x * 1e3:.4g} mm")
-    return mark(False) + ": " + "; ".join(f"{k} {fmt(k, v)} > {fmt(k, b)}" for k, v, b in failed)
+
+def _check_value(quantity, x):
+    """A checked value or bound as the report writes it: the jerk ratio bare, rad, counts, ms, else mm."""
+    if quantity.startswith("peak jerk"):
+        return f"{x:.2f}"
+    if quantity == "following error":
+        return f"{x:.4g} rad"
+    if quantity in (BUS_FAULTS, BUS_UNDERRUNS):
+        return f"{int(x)}"
+    if quantity == LONGEST_PERIOD:
+        return f"{x * 1e3:.4g} ms"
+    return f"{x * 1e3:.4g} mm"
+
+
+def check_failures(checks):
+    """["<quantity> <value> > <bound>", ...] of the failed checks of Tolerances.checks or bus_checks."""
+    return [f"{k} {_check_value(k, v)} > {_check_value(k, b)}" for k, (v, b, ok) in checks.items() if not ok]
+
+
+def verdict_text(checks):
+    """"PASS" or "FAIL: <quantity> <value> > <bound>; ..." of Tolerances.checks or Tolerances.bus_checks."""
+    failures = check_failures(checks)
+    return mark(False) + ": " + "; ".join(failures) if failures else mark(True)
 
 
 def _motion_rows(metrics: Sequence[MotionMetrics], tolerances=None):
@@ -425,13 +490,16 @@ def _motion_rows(metrics: Sequence[MotionMetrics], tolerances=None):
             " / ".join(f"{e * RAD_TO_DEG * 1e3:.2f}" for e in m.following_error_max)
         jerk = "n/a" if m.peak_jerk is None or not np.all(np.isfinite(m.peak_jerk)) else \
             " / ".join(f"{j:.0f}" for j in m.peak_jerk)
+        tracking = _um(m.tcp_tracking_max)
+        if TCP_TRACKING in tolerances.not_judged(m):
+            tracking = f"({tracking}){NOT_JUDGED_MARK}"
         result = f"{result_name(m.result_code)} ({m.result_code})" if m.result_code is not None else \
             f"plan {PLAN_NAMES.get(m.plan_error_code, m.plan_error_code)} ({m.plan_error_code})"
-        checks = _checks_text(tolerances.checks(m)) if m.succeeded else mark(False) + ": " + result
+        checks = verdict_text(tolerances.checks(m)) if m.succeeded else mark(False) + ": " + result
         rows.append([m.name, m.motion_type + (f" @ {m.tcp_speed * 1e3:.0f} mm/s" if m.tcp_speed > 0 else ""),
                      m.geometry, result, checks, _s(m.planned_duration), _s(m.executed_duration),
                      f"{m.planning_time * 1e3:.1f}", _um(m.planned_deviation_max), _um(m.executed_deviation_max),
-                     _um(m.tcp_tracking_max), fe, jerk])
+                     tracking, fe, jerk])
     return header, rows
 
 
@@ -441,9 +509,14 @@ def _tolerance_rows(t: Tolerances, joint_names=None):
     return [("following error, per joint (trajectory server path tolerance)",
              f"{t.following_error:.4g} rad = {np.rad2deg(t.following_error):.2f}°"),
             ("planned deviation from the ideal line / arc (planner tolerance)", f"{t.planned_deviation * 1e6:.1f} µm"),
-            ("executed deviation and TCP tracking error (demo acceptance)", f"{t.executed_deviation * 1e3:.1f} mm"),
+            ("executed deviation from the ideal line / arc and TCP tracking error of LIN / CIRC (demo acceptance; "
+             "a PTP is judged by its joint following error)", f"{t.executed_deviation * 1e3:.1f} mm"),
             (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for finite differences)", jerk),
-            (f"bus cycles later than {DEADLINE_MISS_FACTOR:g} × nominal", str(t.deadline_misses))]
+            ("bus: faults (bus or drive) and setpoint underruns", "0"),
+            ("bus: longest cycle period (bus_timeout of config/ethercat.yaml: no valid process data for longer "
+             "is a bus fault)", f"{t.bus_timeout * 1e3:.0f} ms"),
+            (f"bus: deadline misses (period > {DEADLINE_MISS_FACTOR:g} × nominal), lost frames",
+             "counted, not judged (host stalls are survived)")]
 
 
 def _cycle_rows(c: CycleReport):
@@ -461,6 +534,50 @@ def _cycle_rows(c: CycleReport):
             ("deadline misses reported by the hardware (its own criterion)", str(c.hardware_deadline_misses)),
             ("lost frames", str(c.lost_frames)), ("setpoint underruns", str(c.underruns)),
             ("faults", "; ".join(c.faults) or "none")]
+
+
+def _json_number(x):
+    """``x`` as a JSON number (a count stays an integer), None when it is None or not finite (n/a)."""
+    if isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+        return int(x)
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def _json_checks(checks):
+    """Tolerances.checks / bus_checks as JSON: {quantity: {"value", "bound", "passed"}}."""
+    return {k: {"value": _json_number(v), "bound": _json_number(b), "passed": ok} for k, (v, b, ok) in checks.items()}
+
+
+def motion_summary(m: MotionMetrics, tolerances: Tolerances):
+    """summary.json entry of one motion: its numbers (SI: m, rad, s; None = n/a); ``checks``, the checks
+    applied to it with their pass/fail; ``not_judged``, the numbers shown but not judged for its type;
+    ``passed``, SUCCESSFUL and every check passed."""
+    return {"name": m.name, "motion_type": m.motion_type, "result_code": m.result_code,
+            "result": result_name(m.result_code), "plan_error_code": m.plan_error_code,
+            "planned_duration": _json_number(m.planned_duration),
+            "executed_duration": _json_number(m.executed_duration),
+            "planned_deviation_max": _json_number(m.planned_deviation_max),
+            "executed_deviation_max": _json_number(m.executed_deviation_max),
+            "tcp_tracking_max": _json_number(m.tcp_tracking_max),
+            "following_error_max": [_json_number(e) for e in m.following_error_max],
+            "peak_jerk": [_json_number(j) for j in m.peak_jerk],
+            "checks": _json_checks(tolerances.checks(m)), "not_judged": list(tolerances.not_judged(m)),
+            "passed": tolerances.passed(m)}
+
+
+def cycle_summary(c: CycleReport, tolerances: Tolerances):
+    """summary.json entry of the bus: the statistics (s) and counters of ``c``; ``checks``, the bus checks
+    with their pass/fail; ``passed``; ``failures``, "<quantity> <value> > <bound>" of each failed check;
+    ``verdict``, the report's "PASS" / "FAIL: <failures>"."""
+    checks = tolerances.bus_checks(c)
+    return {"hardware": c.hardware, "period": c.period, "cycles": c.cycles, "measured_periods": c.measured_periods,
+            "missing_periods": c.missing_periods, "period_mean": _json_number(c.period_mean),
+            "period_p50": _json_number(c.period_p50), "period_p99": _json_number(c.period_p99),
+            "period_p999": _json_number(c.period_p999), "period_max": _json_number(c.period_max),
+            "jitter_max": _json_number(c.jitter_max), "deadline_misses": c.deadline_misses,
+            "hardware_deadline_misses": c.hardware_deadline_misses, "lost_frames": c.lost_frames,
+            "underruns": c.underruns, "faults": list(c.faults), "checks": _json_checks(checks),
+            "passed": tolerances.bus_passed(c), "failures": check_failures(checks), "verdict": verdict_text(checks)}
 
 
 def _md_table(header, rows):
@@ -508,9 +625,9 @@ class _ReportContent:
     summary: str
     all_ok: bool
     motions: tuple
-    notes: str
+    notes: tuple            # paragraphs under the motions table
     tolerances: tuple
-    bus_ok: bool
+    bus_verdict: str        # verdict_text of the bus checks
     cycles: tuple
 
 
@@ -520,20 +637,24 @@ def _report_content(metrics, cycles, title, facts, joint_names, skipped, toleran
     if joint_names:
         header[-2] = f"max following error [mdeg] ({' / '.join(joint_names)})"
     ok = sum(1 for m in metrics if m.succeeded)
+    bus_verdict = verdict_text(tolerances.bus_checks(cycles))
     summary = f"{ok} of {len(metrics) + len(skipped)} motions SUCCESSFUL" + (
-        f" (skipped after a failure: {', '.join(skipped)})" if skipped else "")
-    notes = ("Every number is the maximum of a line in the figures below, over the motion's window (goal sent .. "
-             "result). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
-             "deviation: FK of the measured joint_states vs. the same; TCP tracking error: |TCP actual − TCP set| at "
-             "the same instant; following error: |q_actual − q_set| at the joint_states stamps; peak jerk: of the "
-             "planned trajectory, per joint. Bus-cycle statistics and histogram: "
-             "every start-to-start cycle period the hardware measured during the recording (hardware/cycle_periods), "
-             f"deadline miss = period > {DEADLINE_MISS_FACTOR:g} × nominal.")
+        f" (skipped after a failure: {', '.join(skipped)})" if skipped else "") + f"; bus cycle: {bus_verdict}"
+    explanation = (
+        "Every number is the maximum of a line in the figures below, over the motion's window (goal sent .. "
+        "result). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
+        "deviation: FK of the measured joint_states vs. the same; TCP tracking error: |TCP actual − TCP set| at "
+        "the same instant; following error: |q_actual − q_set| at the joint_states stamps; peak jerk: of the "
+        "planned trajectory, per joint. Bus-cycle statistics and histogram: every start-to-start cycle period the "
+        "hardware measured during the recording (hardware/cycle_periods), deadline miss = period > "
+        f"{DEADLINE_MISS_FACTOR:g} × nominal (counted, not judged: a host stall the bus survives).")
+    footnotes = (NOT_JUDGED_NOTE,) if any(tolerances.not_judged(m) for m in metrics) else ()
     return _ReportContent(
-        title=title, facts=tuple(facts), summary=summary, all_ok=ok == len(metrics) and not skipped,
-        motions=(header, rows), notes=notes,
+        title=title, facts=tuple(facts), summary=summary,
+        all_ok=ok == len(metrics) and not skipped and tolerances.bus_passed(cycles),
+        motions=(header, rows), notes=footnotes + (explanation,),
         tolerances=(["quantity", "bound"], _tolerance_rows(tolerances, joint_names)),
-        bus_ok=cycles.deadline_misses <= tolerances.deadline_misses and not cycles.faults,
+        bus_verdict=bus_verdict,
         cycles=(["quantity", "value"], _cycle_rows(cycles)))
 
 
@@ -541,9 +662,11 @@ def _markdown(c: _ReportContent, images, directory):
     """report.md: the facts, the three tables and the figures linked relative to ``directory``."""
     md = [f"# {c.title}", ""]
     md += [f"- **{k}**: {v}" for k, v in c.facts]
-    md += [f"- **result**: {c.summary}", "", "## Motions", "", _md_table(*c.motions), "", c.notes, "",
-           "## Tolerances", "", _md_table(*c.tolerances), "",
-           f"## Bus cycle: {mark(c.bus_ok)}", "", _md_table(*c.cycles), "",
+    md += [f"- **result**: {c.summary}", "", "## Motions", "", _md_table(*c.motions), ""]
+    for paragraph in c.notes:
+        md += [paragraph, ""]
+    md += ["## Tolerances", "", _md_table(*c.tolerances), "",
+           f"## Bus cycle: {c.bus_verdict}", "", _md_table(*c.cycles), "",
            "## Figures", ""]
     for caption, path in images:
         md += [f"### {caption}", "", f"![{caption}]({os.path.relpath(path, directory)})", ""]
@@ -567,9 +690,11 @@ def _html(c: _ReportContent, images):
              ".fail{color:#c92a2a}</style></head><body>", f"<h1>{esc(c.title)}</h1><ul>"]
     parts += [f"<li><b>{esc(k)}</b>: {esc(str(v))}</li>" for k, v in c.facts]
     cls = "" if c.all_ok else " class='fail'"
+    bus_cls = "" if c.bus_verdict == mark(True) else " class='fail'"
     parts += [f"<li{cls}><b>result</b>: {esc(c.summary)}</li></ul>", "<h2>Motions</h2>", _html_table(*c.motions),
-              f"<p>{esc(c.notes)}</p>", "<h2>Tolerances</h2>", _html_table(*c.tolerances),
-              f"<h2>Bus cycle: {mark(c.bus_ok)}</h2>", _html_table(*c.cycles),
+              *(f"<p>{esc(paragraph)}</p>" for paragraph in c.notes), "<h2>Tolerances</h2>",
+              _html_table(*c.tolerances), f"<h2{bus_cls}>Bus cycle: {esc(c.bus_verdict)}</h2>",
+              _html_table(*c.cycles),
               "<h2>Figures</h2>"]
     for caption, path in images:
         with open(path, "rb") as f:
@@ -581,4 +706,5 @@ def _html(c: _ReportContent, images):
 
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
            "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "write_report", "result_name",
-           "Tolerances", "tolerances_for", "mark"]
+           "Tolerances", "tolerances_for", "mark", "check_failures", "verdict_text", "motion_summary", "cycle_summary",
+           "CARTESIAN_MOTION_TYPES", "TCP_TRACKING", "NOT_JUDGED_MARK"]

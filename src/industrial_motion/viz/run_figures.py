@@ -89,7 +89,7 @@ def run_figures(model, records, series, cycles, plot_dir, tolerances, knot_spaci
                                                   os.path.join(plot_dir, "cycle_histogram.png"),
                                                   title=f"Bus cycle start-to-start period ({cycles.hardware})",
                                                   miss_factor=DEADLINE_MISS_FACTOR,
-                                                  allowed_misses=tolerances.deadline_misses)))
+                                                  bus_timeout=tolerances.bus_timeout)))
     return images
 
 
