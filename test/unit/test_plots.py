@@ -132,6 +132,24 @@ def test_interpolation_comparison_draws_impulses_for_linear_and_the_jerk_limit()
     assert "impulses" in labels[1]
 
 
+def test_each_jerk_panel_states_its_own_joints_limit_and_the_legend_judges_each_joint_against_its_own():
+    # quintic jerk 60 rad/s^3 on every joint (see above): within joint 2's 100, over joint 0's 50
+    quintic = _poly_derivatives([[0, 0, 0, 10, -15, 6]] * N, T / 2.0)
+    limits = np.array([50.0, 75.0, 100.0] + [200.0] * (N - 3))
+    fig = plots.interpolation_comparison_figure({"quintic": (T,) + quintic}, joints=[0, 2], max_jerk=limits)
+    axes = np.array(fig.axes).reshape(3, 2)
+    for col, joint in enumerate((0, 2)):
+        dashed = sorted(ln.get_ydata()[0] for ln in axes[2, col].get_lines() if len(ln.get_xdata()) == 2)
+        assert dashed == [-limits[joint], limits[joint]]
+        written = [t.get_text() for t in axes[2, col].texts if not hasattr(t, "arrow_patch")]
+        assert written == [f"limit ±{limits[joint]:.1f} rad/s³"]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0].endswith("peak / limit 1.20: FAIL)")          # 60 / 50 on joint 0
+    assert not any("±50" in label or "±100" in label for label in labels)   # no one limit for every panel
+    fig = plots.interpolation_comparison_figure({"quintic": (T,) + quintic}, joints=[2], max_jerk=limits)
+    assert [t.get_text() for t in fig.legends[0].get_texts()][0].endswith("peak / limit 0.60: PASS)")
+
+
 def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm_with_marks(tmp_path):
     fig = plots.tracking_error_figure(MOTIONS, following_tolerance=0.1, tcp_tolerance=1e-3)
     offsets, _ = plots.motion_offsets(MOTIONS)

@@ -330,7 +330,8 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
     impulses : mapping label -> (times (K,) s, velocity jumps (K, n) rad/s): a method whose velocity
         jumps at the knots has an acceleration of Dirac impulses (area = the jump) and a jerk of their
         derivatives; they are drawn as arrows (not to scale) instead of a line at 0
-    max_jerk : (n,) rad/s^3, drawn as dashed limits in the jerk row; the legend marks each method PASS/FAIL
+    max_jerk : (n,) rad/s^3, per joint: drawn as dashed limits in the jerk row, each panel with its own
+        joint's value written on it; the legend marks each method PASS/FAIL against its joints' limits
 
     Returns
     -------
@@ -377,20 +378,23 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
 
 
 def _method_legend_text(label, jerks, joints, limit, is_impulse):
-    """Legend entry of one method: its peak |jerk| (rad/s³) over ``joints`` and, with a jerk ``limit``
-    (n,) rad/s³, PASS/FAIL; an impulse method says its acceleration and jerk are impulses."""
+    """Legend entry of one method: its peak |jerk| (rad/s³) over ``joints`` and, with the jerk ``limit``
+    (n,) rad/s³ of each joint, the largest ratio of a joint's peak |jerk| to that joint's own limit and
+    PASS/FAIL; an impulse method says its acceleration and jerk are impulses."""
     if is_impulse:
-        return f"{label}: acceleration and jerk are impulses at the knots (arrows, not to scale)"
+        return f"{label}: impulses of acceleration and jerk at the knots (arrows, not to scale)"
     peak = np.abs(jerks[:, joints]).max(axis=0)
     text = f"{label} (peak |jerk| {peak.max():.3g} rad/s³"
     if limit is not None:
-        text += f", limit {limit[joints].min():.0f}: {_mark(bool(np.all(peak <= limit[joints])))}"
+        ratio = peak / limit[joints]
+        text += f", peak / limit {ratio.max():.2f}: {_mark(bool(np.all(ratio <= 1.0)))}"
     return text + ")"
 
 
 def _draw_impulses_and_jerk_limit(axes, i, data, impulses, limit):
     """On the acceleration and jerk axes (2,) of joint i: the impulse methods' arrows (after the lines, so
-    they reach the top of the lines' scale) and, on the jerk axes, the limit ±limit[i] rad/s³ dashed."""
+    they reach the top of the lines' scale) and, on the jerk axes, the limit ±limit[i] rad/s³ dashed and
+    written on the panel (each joint has its own limit)."""
     for row, ax in zip((1, 2), axes):
         lo, hi = ax.get_ylim()
         for m, label in enumerate(data):
@@ -400,8 +404,11 @@ def _draw_impulses_and_jerk_limit(axes, i, data, impulses, limit):
         if row == 2 and limit is not None:
             for sign in (1, -1):
                 ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
-                           label=f"jerk limit ±{limit[i]:.0f} rad/s³" if sign == 1 else None)
+                           label="jerk limit of the panel's joint (value on the panel)"
+                           if sign == 1 else None)
             ax.set_ylim(min(lo, -1.15 * limit[i]), max(hi, 1.15 * limit[i]))
+            ax.text(0.02, limit[i], f"limit ±{limit[i]:.1f} rad/s³", transform=ax.get_yaxis_transform(),
+                    ha="left", va="bottom", fontsize=7, color=FAIL_COLOR)
 
 
 def plot_interpolation_comparison(methods, filename, joint_names=None, waypoint_times=None, joints=None,

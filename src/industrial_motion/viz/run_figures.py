@@ -40,7 +40,7 @@ def _interpolation_figure(model, record, knot_spacing, tolerances, path):
             methods[label] = (s.t, s.velocities, s.accelerations, s.jerks)
     moving = sorted(np.argsort(-np.ptp(record.planned_positions, axis=0))[:SHOWN_JOINTS].tolist())
     caption = (f"Quintic vs. cubic vs. linear interpolation of the same {len(idx)} waypoints of the {record.name} "
-               f"(every {knot_spacing:.2f} s), jerk limits dashed")
+               f"(every {knot_spacing:.2f} s), each joint's jerk limit dashed")
     plots.plot_interpolation_comparison(
         methods, path, joint_names=names, waypoint_times=knots.times, joints=moving, impulses=impulses,
         max_jerk=tolerances.max_jerk,
