@@ -24,6 +24,8 @@ from industrial_motion.viz.snapshot import Camera, LineStrip, RenderScene, Rende
 ORANGE = (1.0, 0.431, 0.0, 1.0)
 GREY = (0.78, 0.78, 0.76, 1.0)
 EDGE_TOLERANCE = 1.5  # px, anti-aliased silhouette edge vs. exact projected extreme
+LEGEND_OUTLINE = (206, 212, 218)  # 8-bit RGB of the snapshot legend's frame (motion_snapshots.annotate)
+MIN_PATH_PIXELS = 100  # px of a path colour outside the legend that make the path visible in a snapshot
 
 # Two-joint arm: base cylinder, a column turning about z (j1), an arm box + shoulder sphere turning about y (j2).
 TOY_URDF = """<?xml version="1.0"?>
@@ -540,3 +542,57 @@ def test_motion_view_frames_the_motion_and_draws_its_path_and_ghosts(renderer, i
 def test_invalid_render_style_is_rejected_with_the_field_named(kwargs, field):
     with pytest.raises(InvalidInput, match=field):
         RenderStyle(**kwargs)
+
+
+def test_dashes_cut_a_polyline_into_dashes_whose_seen_length_and_gaps_include_the_round_ends():
+    from industrial_motion.viz.snapshot import dashes
+
+    corner = np.array([[0.0, 0.0, 0.0], [0.03, 0.0, 0.0], [0.03, 0.07, 0.0]])     # 100 mm, a corner at 30 mm
+    pieces = dashes(corner, dash=0.016, gap=0.012, width=0.009)
+    # drawn from 0, 28, 56, 84 mm for 16 - 9 = 7 mm each: 4.5 mm round ends make them 16 mm seen, 12 mm apart
+    starts = [0.0, 0.028, 0.056, 0.084]
+    assert len(pieces) == len(starts)
+
+    def along(x):
+        """Point of ``corner`` at arc length x (m)."""
+        return np.array([x, 0.0, 0.0]) if x <= 0.03 else np.array([0.03, x - 0.03, 0.0])
+
+    for piece, start in zip(pieces, starts):
+        np.testing.assert_allclose(piece[0], along(start), atol=1e-12)
+        np.testing.assert_allclose(piece[-1], along(start + 0.007), atol=1e-12)
+        assert np.sum(np.linalg.norm(np.diff(piece, axis=0), axis=1)) == pytest.approx(0.007)
+    assert len(pieces[1]) == 3 and np.allclose(pieces[1][1], corner[1])           # the corner is kept
+    np.testing.assert_allclose(dashes(corner, 0.5, 0.01, 0.009)[0][[0, -1]], corner[[0, -1]])  # longer dash: all
+    assert dashes(corner[:1], 0.016, 0.012, 0.009) == []
+    with pytest.raises(InvalidInput, match="dash"):
+        dashes(corner, 0.005, 0.012, 0.009)
+
+
+def _path_colour_pixels(img):
+    """(executed orange, planned blue) pixel masks: the ratios (G - B) / (R - B) and (G - R) / (B - R) of
+    the two path colours, which the shading (a scale) and the specular light (added white) leave alone."""
+    r, g, b = (img[..., k].astype(float) for k in range(3))
+    orange_hue = (g - b) / np.maximum(r - b, 1.0)
+    blue_hue = (g - r) / np.maximum(b - r, 1.0)
+    return ((r - b > 60) & (orange_hue > 0.2) & (orange_hue < 0.5),
+            (b - r > 60) & (blue_hue > 0.28) & (blue_hue < 0.6))
+
+
+def test_a_snapshot_shows_the_executed_and_the_planned_path_where_they_coincide(renderer, irb120, tmp_path):
+    # the usual case: the executed path lies on the planned one; a solid tube inside the other hid it
+    from PIL import Image
+
+    from industrial_motion.viz.motion_snapshots import CAPTION_HEIGHT, SnapshotInfo, render_motion_snapshot
+
+    Q = np.linspace(Q_A, Q_B, 400)
+    path = render_motion_snapshot(renderer, irb120, Q, Q, [], SnapshotInfo(1, "lin", "LIN", "SUCCESSFUL", True),
+                                  str(tmp_path / "lin.png"), visual=RobotVisual(irb120))
+    img = np.asarray(Image.open(path).convert("RGB"))
+    outline = np.argwhere(np.all(img == LEGEND_OUTLINE, axis=2))                   # the legend box, top right
+    (v0, u0), (v1, u1) = outline.min(axis=0), outline.max(axis=0)
+    assert u0 > img.shape[1] // 2 and v1 < img.shape[0] // 2
+    outside = np.ones(img.shape[:2], bool)
+    outside[:CAPTION_HEIGHT] = False
+    outside[v0:v1 + 1, u0:u1 + 1] = False
+    executed, planned = (np.count_nonzero(m & outside) for m in _path_colour_pixels(img))
+    assert executed > MIN_PATH_PIXELS and planned > MIN_PATH_PIXELS, (executed, planned)

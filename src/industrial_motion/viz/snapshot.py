@@ -48,6 +48,13 @@ DEFAULT_BACKGROUND = (236, 239, 243)          # 8-bit RGB, light studio grey
 MAX_IMAGE_SIDE = 8192                         # px, largest requested image side accepted
 OPAQUE_ALPHA = 0.999                          # colours with a smaller alpha are drawn translucent (gl_renderer)
 GHOST_POSE_TOLERANCE = 1e-4                   # m / rad (pose matrix entries): an unmoved ghost link is dropped
+# The executed path usually lies on the planned one (sub-mm apart): drawn as a solid tube inside the other,
+# one of them hides the other. The executed path is therefore dashed and thicker: its dashes cover the
+# planned tube, which shows between them and beside them wherever the two paths part.
+PLANNED_PATH_WIDTH = 0.005                    # m, diameter of the planned path's tube
+EXECUTED_PATH_WIDTH = 0.009                   # m, diameter of the executed path's dashes
+EXECUTED_DASH = 0.016                         # m, seen length of one executed dash (with its round ends)
+EXECUTED_DASH_GAP = 0.012                     # m, seen gap between two dashes, where the planned path shows
 
 
 @dataclass(frozen=True)
@@ -412,6 +419,40 @@ class MotionView:
     camera: Camera
 
 
+def dashes(points, dash, gap, width):
+    """The dashes of a polyline drawn as tubes of diameter ``width`` with round ends (:class:`LineStrip`).
+
+    Parameters
+    ----------
+    points : (N, 3) m
+    dash, gap : m, seen length of a dash (its round ends included) and of the gap between two dashes,
+        along the polyline from its first point; the last dash ends at the last point
+    width : m, tube diameter: each end adds half of it to a dash and takes it from the gaps
+
+    Returns
+    -------
+    list of (M >= 2, 3) polylines, the dashes in order, their ends interpolated on ``points``
+    """
+    if not (dash > width >= 0.0 and gap > 0.0):
+        raise InvalidInput(f"dash {dash} m must be longer than the tube width {width} m >= 0, gap {gap} m > 0")
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(p) > 1:
+        p = p[np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 0.0])]
+    if len(p) < 2:
+        return []
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+
+    def at(x):
+        return np.array([np.interp(x, s, p[:, k]) for k in range(3)])
+
+    out = []
+    for start in np.arange(0.0, s[-1], dash + gap):
+        end = min(start + dash - width, s[-1])
+        inner = p[(s > start) & (s < end)]
+        out.append(np.vstack([at(start), inner, at(end)]))
+    return out
+
+
 def motion_view(model, Q, visual=None, scene_shapes=(), planned_path=None, executed_path=None, ghosts=4,
                 view_direction=(1.0, -0.8, 0.6), width=960, height=720, margin=1.25, final_q=None,
                 executed_color=EXECUTED_PATH_COLOR):
@@ -419,7 +460,8 @@ def motion_view(model, Q, visual=None, scene_shapes=(), planned_path=None, execu
 
     The robot is drawn opaque at the motion's last configuration with ``ghosts`` translucent poses
     spread along ``Q``, the planned TCP path (blue tube, end points marked), the executed TCP path
-    (green) if given, the TCP frame at the end, and the scene objects.
+    (green) if given as thicker dashes over it (:data:`EXECUTED_DASH`), so both show where they
+    coincide, the TCP frame at the end, and the scene objects.
 
     Parameters
     ----------
@@ -431,7 +473,8 @@ def motion_view(model, Q, visual=None, scene_shapes=(), planned_path=None, execu
 
     Returns
     -------
-    MotionView(scene, camera), the camera from :func:`fit_camera` over the links along ``Q`` and the paths
+    MotionView(scene, camera), the camera from :func:`fit_camera` over the links along ``Q`` and the paths;
+    ``scene.line_strips`` is the planned path, then the executed path's dashes
     """
     from industrial_motion.model.kinematics import fk_batch, link_poses_batch
 
@@ -447,9 +490,10 @@ def motion_view(model, Q, visual=None, scene_shapes=(), planned_path=None, execu
         picks = np.unique(np.linspace(0, len(Q) - 1, ghosts + 1, endpoint=False).round().astype(int))
         shapes += robot_ghosts(model, Q[picks], q_end, visual)
     shapes += axes_shapes(fk_batch(model, q_end[None])[0], name="tcp") + list(scene_shapes)
-    strips = [LineStrip(planned, 0.006, PLANNED_PATH_COLOR)]
+    strips = [LineStrip(planned, PLANNED_PATH_WIDTH, PLANNED_PATH_COLOR)]
     if executed_path is not None and len(executed_path) >= 2:
-        strips.append(LineStrip(np.asarray(executed_path, dtype=float), 0.004, executed_color))
+        strips += [LineStrip(piece, EXECUTED_PATH_WIDTH, executed_color) for piece in
+                   dashes(executed_path, EXECUTED_DASH, EXECUTED_DASH_GAP, EXECUTED_PATH_WIDTH)]
     ends = SphereList(planned[[0, -1]], 0.018, np.array([(0.15, 0.65, 0.25, 1.0), (0.85, 0.2, 0.1, 1.0)]))
     stride = max(1, len(Q) // 20)
     links = link_poses_batch(model, Q[::stride])[:, :, :3, 3].reshape(-1, 3)
