@@ -163,6 +163,16 @@ def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm_with_
     _png_ok(plots.plot_tracking_error(MOTIONS, str(tmp_path / "err.png"), dpi=60))
 
 
+def test_tracking_error_plot_judges_the_tcp_of_lin_and_circ_and_shows_a_ptps_as_not_judged():
+    ptp = dataclasses.replace(MOTIONS[0], motion_type="PTP", tcp_error=np.full(len(MOTIONS[0].t), 9e-3))
+    fig = plots.tracking_error_figure([ptp, MOTIONS[1]], tcp_tolerance=1e-3)
+    lines = fig.axes[1].get_lines()
+    assert [ln.get_linestyle() for ln in lines] == [":", "-"]              # the PTP's dotted, the LIN's solid
+    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+    assert labels == ["TCP, PTP: not judged (max 9.000 mm)", "TCP, LIN / CIRC (max 0.200 mm)"]
+    assert fig.axes[1].get_title() == "TCP tracking error of LIN / CIRC: max 0.2 mm, tolerance 1 mm: PASS"
+
+
 def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
     rng = np.random.default_rng(3)
     periods = 1e-3 + rng.normal(0.0, 5e-6, 5000)

@@ -430,7 +430,9 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
 
     Returns
     -------
-    Figure: axes 0, per motion one line per joint (mdeg); axes 1, per motion the TCP error (mm).
+    Figure: axes 0, per motion one line per joint (mdeg); axes 1, per motion the TCP error (mm), dotted
+    for a PTP (not judged: a PTP is judged by its joint following error); the tcp_tolerance mark is
+    of the LIN / CIRC.
     """
     motions = _check_motions(motions)
     n = motions[0].following_error.shape[1]
@@ -439,18 +441,25 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
     fig = _figure(11.0, 7.2)
     axes = fig.subplots(2, 1, squeeze=False)[:, 0]
     fe = np.max([np.abs(m.following_error).max(axis=0) for m in motions], axis=0)
-    tcp_max = max(float(np.max(m.tcp_error)) for m in motions)
+    # The TCP bound applies to the Cartesian motions (a PTP's contract is its joint path: its TCP lag
+    # is the servo lag at speed), as in the report: a PTP's TCP error is drawn dotted, labelled not judged.
+    judged_max = max((float(np.max(m.tcp_error)) for m in motions if m.is_cartesian), default=None)
+    unjudged_max = max((float(np.max(m.tcp_error)) for m in motions if not m.is_cartesian), default=None)
+    labelled = set()
     for k, (m, off) in enumerate(zip(motions, offsets)):
         for i in range(n):
             axes[0].plot(off + m.t, m.following_error[:, i] * RAD_TO_DEG * 1e3, lw=1.0,
                          color=METHOD_COLORS[i % len(METHOD_COLORS)] if i < len(METHOD_COLORS) else "#868e96",
                          label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f})" if k == 0 else None)
-        axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1,
-                     label=f"TCP (max {tcp_max * M_TO_MM:.3f} mm)" if k == 0 else None)
-    # The TCP bound applies to the Cartesian motions (a PTP's contract is its joint path: its TCP lag
-    # is the servo lag at speed), as in the report.
-    cartesian = [float(np.max(m.tcp_error)) for m in motions if str(m.motion_type).upper() in ("LIN", "CIRC")]
-    tcp_checked = max(cartesian) if cartesian else 0.0
+        tcp_label = None
+        if m.is_cartesian not in labelled:
+            labelled.add(m.is_cartesian)
+            tcp_label = (f"TCP, LIN / CIRC (max {judged_max * M_TO_MM:.3f} mm)" if m.is_cartesian else
+                         f"TCP, PTP: not judged (max {unjudged_max * M_TO_MM:.3f} mm)")
+        axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1, ls="-" if m.is_cartesian else ":",
+                     label=tcp_label)
+    cartesian = judged_max is not None
+    tcp_checked = judged_max if cartesian else 0.0
     for ax, (name, worst, tol, unit, scale) in zip(axes, (
             ("joint following error", fe.max(), following_tolerance, "mdeg", RAD_TO_DEG * 1e3),
             ("TCP tracking error of LIN / CIRC", tcp_checked, tcp_tolerance if cartesian else None, "mm",

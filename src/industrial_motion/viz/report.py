@@ -32,7 +32,7 @@ import numpy as np
 from industrial_motion.ethercat.config import DEFAULT_BUS_TIMEOUT
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
-from industrial_motion.viz.series import motion_series, series_max
+from industrial_motion.viz.series import CARTESIAN_MOTION_TYPES, motion_series, series_max
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
 RAD_TO_DEG = 180.0 / np.pi
@@ -213,10 +213,6 @@ class MotionMetrics:
         return self.motion_type.upper() in CARTESIAN_MOTION_TYPES
 
 
-#: Motion types whose TCP path is their contract: judged by the TCP tracking error (and the deviation
-#: from their ideal line / arc). A PTP's contract is its joint path (the following error); its TCP lags
-#: the set TCP by the servo lag at speed, several mm on any position-loop drive.
-CARTESIAN_MOTION_TYPES = ("LIN", "CIRC")
 #: Name of the TCP tracking check (Tolerances.checks, summary.json).
 TCP_TRACKING = "TCP tracking error"
 #: Names of the bus checks that count events (Tolerances.bus_checks): none is allowed.
@@ -707,4 +703,4 @@ def _html(c: _ReportContent, images):
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
            "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "write_report", "result_name",
            "Tolerances", "tolerances_for", "mark", "check_failures", "verdict_text", "motion_summary", "cycle_summary",
-           "CARTESIAN_MOTION_TYPES", "TCP_TRACKING", "NOT_JUDGED_MARK"]
+           "TCP_TRACKING", "NOT_JUDGED_MARK"]

@@ -22,6 +22,11 @@ import numpy as np
 
 from industrial_motion.model.kinematics import fk_batch
 
+#: Motion types whose TCP path is their contract: judged by the TCP tracking error (and the deviation
+#: from their ideal line / arc). A PTP's contract is its joint path (the following error); its TCP lags
+#: the set TCP by the servo lag at speed, several mm on any position-loop drive.
+CARTESIAN_MOTION_TYPES = ("LIN", "CIRC")
+
 
 @dataclass(frozen=True)
 class MotionSeries:
@@ -62,6 +67,11 @@ class MotionSeries:
     def has_samples(self):
         """True when setpoints and joint_states fall in the motion's window."""
         return len(self.t_set) > 0 and len(self.t) > 0
+
+    @property
+    def is_cartesian(self):
+        """True for a LIN / CIRC (:data:`CARTESIAN_MOTION_TYPES`): its TCP tracking error is judged."""
+        return str(self.motion_type).upper() in CARTESIAN_MOTION_TYPES
 
 
 def interpolate_set(t_set, q_set, t):
