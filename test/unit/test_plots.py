@@ -132,6 +132,24 @@ def test_interpolation_comparison_draws_impulses_for_linear_and_the_jerk_limit()
     assert "impulses" in labels[1]
 
 
+def test_each_jerk_panel_states_its_own_joints_limit_and_the_legend_judges_each_joint_against_its_own():
+    # quintic jerk 60 rad/s^3 on every joint (see above): within joint 2's 100, over joint 0's 50
+    quintic = _poly_derivatives([[0, 0, 0, 10, -15, 6]] * N, T / 2.0)
+    limits = np.array([50.0, 75.0, 100.0] + [200.0] * (N - 3))
+    fig = plots.interpolation_comparison_figure({"quintic": (T,) + quintic}, joints=[0, 2], max_jerk=limits)
+    axes = np.array(fig.axes).reshape(3, 2)
+    for col, joint in enumerate((0, 2)):
+        dashed = sorted(ln.get_ydata()[0] for ln in axes[2, col].get_lines() if len(ln.get_xdata()) == 2)
+        assert dashed == [-limits[joint], limits[joint]]
+        written = [t.get_text() for t in axes[2, col].texts if not hasattr(t, "arrow_patch")]
+        assert written == [f"limit ±{limits[joint]:.1f} rad/s³"]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0].endswith("peak / limit 1.20: FAIL)")          # 60 / 50 on joint 0
+    assert not any("±50" in label or "±100" in label for label in labels)   # no one limit for every panel
+    fig = plots.interpolation_comparison_figure({"quintic": (T,) + quintic}, joints=[2], max_jerk=limits)
+    assert [t.get_text() for t in fig.legends[0].get_texts()][0].endswith("peak / limit 0.60: PASS)")
+
+
 def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm_with_marks(tmp_path):
     fig = plots.tracking_error_figure(MOTIONS, following_tolerance=0.1, tcp_tolerance=1e-3)
     offsets, _ = plots.motion_offsets(MOTIONS)
@@ -145,6 +163,16 @@ def test_tracking_error_plot_shows_joint_error_in_mdeg_and_tcp_error_in_mm_with_
     _png_ok(plots.plot_tracking_error(MOTIONS, str(tmp_path / "err.png"), dpi=60))
 
 
+def test_tracking_error_plot_judges_the_tcp_of_lin_and_circ_and_shows_a_ptps_as_not_judged():
+    ptp = dataclasses.replace(MOTIONS[0], motion_type="PTP", tcp_error=np.full(len(MOTIONS[0].t), 9e-3))
+    fig = plots.tracking_error_figure([ptp, MOTIONS[1]], tcp_tolerance=1e-3)
+    lines = fig.axes[1].get_lines()
+    assert [ln.get_linestyle() for ln in lines] == [":", "-"]              # the PTP's dotted, the LIN's solid
+    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+    assert labels == ["TCP, PTP: not judged (max 9.000 mm)", "TCP, LIN / CIRC (max 0.200 mm)"]
+    assert fig.axes[1].get_title() == "TCP tracking error of LIN / CIRC: max 0.2 mm, tolerance 1 mm: PASS"
+
+
 def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
     rng = np.random.default_rng(3)
     periods = 1e-3 + rng.normal(0.0, 5e-6, 5000)
@@ -156,10 +184,18 @@ def test_cycle_histogram_counts_every_cycle_and_reports_statistics(tmp_path):
     assert counts == 5000
     text = fig.axes[0].texts[0].get_text()
     assert "max" in text and "1400.00" in text
-    assert fig.axes[0].get_title().endswith("0 deadline misses, tolerance 0: PASS")
-    periods[200] = 2.5e-3
-    assert plots.cycle_histogram_figure(periods, 1e-3).axes[0].get_title().endswith("1 deadline misses, tolerance 0: FAIL")
+    assert fig.axes[0].get_title().endswith("0 deadline misses (counted)")
     _png_ok(plots.plot_cycle_histogram(periods, 1e-3, str(tmp_path / "cycle.png"), dpi=60))
+
+
+def test_cycle_histogram_counts_deadline_misses_and_judges_only_the_longest_period_against_the_bus_timeout():
+    periods = np.full(1000, 1e-3)
+    periods[[10, 20]] = 2.5e-3, 0.15                    # two deadline misses, a 150 ms host stall: survived
+    title = plots.cycle_histogram_figure(periods, 1e-3, bus_timeout=0.2).axes[0].get_title()
+    assert "2 deadline misses (counted)" in title and title.endswith("longest period 150 ms, bus timeout 200 ms: PASS")
+    periods[30] = 0.25                                  # longer than the bus timeout: the bus was down
+    title = plots.cycle_histogram_figure(periods, 1e-3, bus_timeout=0.2).axes[0].get_title()
+    assert title.endswith("longest period 250 ms, bus timeout 200 ms: FAIL")
 
 
 def test_bad_inputs_are_rejected_naming_the_field():

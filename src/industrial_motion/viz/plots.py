@@ -37,6 +37,7 @@ METHOD_COLORS = ("#1f5fbf", "#e8590c", "#2f9e44", "#7048e8", "#c2255c")
 RAD_TO_DEG = 180.0 / np.pi
 M_TO_MM = 1e3
 S_TO_US = 1e6
+S_TO_MS = 1e3
 
 
 def _figure(width_in, height_in):
@@ -329,7 +330,8 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
     impulses : mapping label -> (times (K,) s, velocity jumps (K, n) rad/s): a method whose velocity
         jumps at the knots has an acceleration of Dirac impulses (area = the jump) and a jerk of their
         derivatives; they are drawn as arrows (not to scale) instead of a line at 0
-    max_jerk : (n,) rad/s^3, drawn as dashed limits in the jerk row; the legend marks each method PASS/FAIL
+    max_jerk : (n,) rad/s^3, per joint: drawn as dashed limits in the jerk row, each panel with its own
+        joint's value written on it; the legend marks each method PASS/FAIL against its joints' limits
 
     Returns
     -------
@@ -376,20 +378,23 @@ def interpolation_comparison_figure(methods, joint_names=None, waypoint_times=No
 
 
 def _method_legend_text(label, jerks, joints, limit, is_impulse):
-    """Legend entry of one method: its peak |jerk| (rad/s³) over ``joints`` and, with a jerk ``limit``
-    (n,) rad/s³, PASS/FAIL; an impulse method says its acceleration and jerk are impulses."""
+    """Legend entry of one method: its peak |jerk| (rad/s³) over ``joints`` and, with the jerk ``limit``
+    (n,) rad/s³ of each joint, the largest ratio of a joint's peak |jerk| to that joint's own limit and
+    PASS/FAIL; an impulse method says its acceleration and jerk are impulses."""
     if is_impulse:
-        return f"{label}: acceleration and jerk are impulses at the knots (arrows, not to scale)"
+        return f"{label}: impulses of acceleration and jerk at the knots (arrows, not to scale)"
     peak = np.abs(jerks[:, joints]).max(axis=0)
     text = f"{label} (peak |jerk| {peak.max():.3g} rad/s³"
     if limit is not None:
-        text += f", limit {limit[joints].min():.0f}: {_mark(bool(np.all(peak <= limit[joints])))}"
+        ratio = peak / limit[joints]
+        text += f", peak / limit {ratio.max():.2f}: {_mark(bool(np.all(ratio <= 1.0)))}"
     return text + ")"
 
 
 def _draw_impulses_and_jerk_limit(axes, i, data, impulses, limit):
     """On the acceleration and jerk axes (2,) of joint i: the impulse methods' arrows (after the lines, so
-    they reach the top of the lines' scale) and, on the jerk axes, the limit ±limit[i] rad/s³ dashed."""
+    they reach the top of the lines' scale) and, on the jerk axes, the limit ±limit[i] rad/s³ dashed and
+    written on the panel (each joint has its own limit)."""
     for row, ax in zip((1, 2), axes):
         lo, hi = ax.get_ylim()
         for m, label in enumerate(data):
@@ -399,8 +404,11 @@ def _draw_impulses_and_jerk_limit(axes, i, data, impulses, limit):
         if row == 2 and limit is not None:
             for sign in (1, -1):
                 ax.axhline(sign * limit[i], color=FAIL_COLOR, lw=0.9, ls="--",
-                           label=f"jerk limit ±{limit[i]:.0f} rad/s³" if sign == 1 else None)
+                           label="jerk limit of the panel's joint (value on the panel)"
+                           if sign == 1 else None)
             ax.set_ylim(min(lo, -1.15 * limit[i]), max(hi, 1.15 * limit[i]))
+            ax.text(0.02, limit[i], f"limit ±{limit[i]:.1f} rad/s³", transform=ax.get_yaxis_transform(),
+                    ha="left", va="bottom", fontsize=7, color=FAIL_COLOR)
 
 
 def plot_interpolation_comparison(methods, filename, joint_names=None, waypoint_times=None, joints=None,
@@ -422,7 +430,9 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
 
     Returns
     -------
-    Figure: axes 0, per motion one line per joint (mdeg); axes 1, per motion the TCP error (mm).
+    Figure: axes 0, per motion one line per joint (mdeg); axes 1, per motion the TCP error (mm), dotted
+    for a PTP (not judged: a PTP is judged by its joint following error); the tcp_tolerance mark is
+    of the LIN / CIRC.
     """
     motions = _check_motions(motions)
     n = motions[0].following_error.shape[1]
@@ -431,18 +441,25 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
     fig = _figure(11.0, 7.2)
     axes = fig.subplots(2, 1, squeeze=False)[:, 0]
     fe = np.max([np.abs(m.following_error).max(axis=0) for m in motions], axis=0)
-    tcp_max = max(float(np.max(m.tcp_error)) for m in motions)
+    # The TCP bound applies to the Cartesian motions (a PTP's contract is its joint path: its TCP lag
+    # is the servo lag at speed), as in the report: a PTP's TCP error is drawn dotted, labelled not judged.
+    judged_max = max((float(np.max(m.tcp_error)) for m in motions if m.is_cartesian), default=None)
+    unjudged_max = max((float(np.max(m.tcp_error)) for m in motions if not m.is_cartesian), default=None)
+    labelled = set()
     for k, (m, off) in enumerate(zip(motions, offsets)):
         for i in range(n):
             axes[0].plot(off + m.t, m.following_error[:, i] * RAD_TO_DEG * 1e3, lw=1.0,
                          color=METHOD_COLORS[i % len(METHOD_COLORS)] if i < len(METHOD_COLORS) else "#868e96",
                          label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f})" if k == 0 else None)
-        axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1,
-                     label=f"TCP (max {tcp_max * M_TO_MM:.3f} mm)" if k == 0 else None)
-    # The TCP bound applies to the Cartesian motions (a PTP's contract is its joint path: its TCP lag
-    # is the servo lag at speed), as in the report.
-    cartesian = [float(np.max(m.tcp_error)) for m in motions if str(m.motion_type).upper() in ("LIN", "CIRC")]
-    tcp_checked = max(cartesian) if cartesian else 0.0
+        tcp_label = None
+        if m.is_cartesian not in labelled:
+            labelled.add(m.is_cartesian)
+            tcp_label = (f"TCP, LIN / CIRC (max {judged_max * M_TO_MM:.3f} mm)" if m.is_cartesian else
+                         f"TCP, PTP: not judged (max {unjudged_max * M_TO_MM:.3f} mm)")
+        axes[1].plot(off + m.t, m.tcp_error * M_TO_MM, color=ACTUAL_COLOR, lw=1.1, ls="-" if m.is_cartesian else ":",
+                     label=tcp_label)
+    cartesian = judged_max is not None
+    tcp_checked = judged_max if cartesian else 0.0
     for ax, (name, worst, tol, unit, scale) in zip(axes, (
             ("joint following error", fe.max(), following_tolerance, "mdeg", RAD_TO_DEG * 1e3),
             ("TCP tracking error of LIN / CIRC", tcp_checked, tcp_tolerance if cartesian else None, "mm",
@@ -477,15 +494,17 @@ def cycle_statistics(periods):
             "max": float(p.max()), "p99": float(np.percentile(p, 99)), "p99.9": float(np.percentile(p, 99.9))}
 
 
-def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", miss_factor=2.0, allowed_misses=0):
+def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", miss_factor=2.0, bus_timeout=None):
     """Histogram of measured bus cycle periods with the nominal period and statistics.
 
     Parameters
     ----------
     periods : (K,) s, time between consecutive cycle starts
     nominal_period : float, s (e.g. 0.001)
-    miss_factor : a period longer than this x nominal is a deadline miss (dashed line)
-    allowed_misses : int, the title marks PASS when there are at most this many
+    miss_factor : a period longer than this x nominal is a deadline miss (dotted line); deadline misses
+        are counted in the title, not judged (a host stall the bus survives)
+    bus_timeout : s, the longest period allowed (the bus timeout): the title compares the longest
+        period with it and marks PASS / FAIL; None = no mark
 
     Returns
     -------
@@ -503,8 +522,12 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", mi
                label=f"nominal {nominal_period * S_TO_US:.0f} µs")
     misses = int(np.count_nonzero(p > miss_factor * nominal_period))
     ax.axvline(miss_factor * nominal_period * S_TO_US, color=FAIL_COLOR, lw=1.2, ls=":",
-               label=f"deadline miss beyond {miss_factor:g} × nominal")
-    title += f": {misses} deadline misses, tolerance {allowed_misses}: {_mark(misses <= allowed_misses)}"
+               label=f"deadline miss beyond {miss_factor:g} × nominal (counted, not judged)")
+    title += f"\n{misses} deadline misses (counted)"
+    passed = bus_timeout is None or stats["max"] <= bus_timeout
+    if bus_timeout is not None:
+        title += (f"; longest period {stats['max'] * S_TO_MS:.3g} ms, bus timeout {bus_timeout * S_TO_MS:.3g} ms: "
+                  f"{_mark(passed)}")
     text = "\n".join([f"cycles  {stats['count']}",
                       f"mean    {stats['mean'] * S_TO_US:9.2f} µs",
                       f"std     {stats['std'] * S_TO_US:9.2f} µs",
@@ -517,15 +540,15 @@ def cycle_histogram_figure(periods, nominal_period, title="Bus cycle period", mi
     ax.set_ylabel("count")
     ax.grid(True, alpha=0.35)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(title, fontsize=10, color="black" if misses <= allowed_misses else FAIL_COLOR)
+    ax.set_title(title, fontsize=10, color="black" if passed else FAIL_COLOR)
     fig.tight_layout()
     return fig
 
 
 def plot_cycle_histogram(periods, nominal_period, filename, title="Bus cycle period", miss_factor=2.0,
-                         allowed_misses=0, dpi=DPI):
+                         bus_timeout=None, dpi=DPI):
     """Write :func:`cycle_histogram_figure` to ``filename`` (PNG); returns the filename."""
-    return _save(cycle_histogram_figure(periods, nominal_period, title, miss_factor, allowed_misses), filename, dpi)
+    return _save(cycle_histogram_figure(periods, nominal_period, title, miss_factor, bus_timeout), filename, dpi)
 
 
 __all__: Sequence[str] = [
