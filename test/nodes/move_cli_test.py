@@ -4,7 +4,7 @@ the stack of test/move_cli.test: it plans, executes, prints the result code, the
 measured path error, and exits 0; a goal out of reach is reported as unreachable with its distance
 from the workspace and exits 1; a request the planner rejects as malformed is one line and exit 2
 (the usage errors found before connecting are test/unit/test_move_cli_usage.py); a YAML program runs
-its motions one after another.
+as one blended motion sequence, after a PTP to its start.
 """
 import os
 import re
@@ -90,18 +90,32 @@ class MoveCli(unittest.TestCase):
         self.assertIn("warning: tcp_speed 10 m/s is above cartesian_limits.max_trans_vel", out)
         self.assertNotIn("result:", out)
 
-    def test_8_a_program_runs_its_motions_in_order_and_states_the_ignored_blend_radii(self):
+    def test_8_a_program_runs_as_one_blended_sequence_after_a_ptp_to_its_start(self):
         path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
                             "config", "programs", "square.yaml")
-        code, out = move("program", path, timeout=5 * MOVE_TIMEOUT)
+        code, out = move("program", path, timeout=3 * MOVE_TIMEOUT)
         self.assertEqual(code, 0, out)
-        self.assertEqual(re.findall(r"== motion ([0-9])/5: (\w+)", out),
-                         [("1", "ptp"), ("2", "lin"), ("3", "lin"), ("4", "lin"), ("5", "circ")])
-        self.assertEqual(out.count("blend_radius 0.02 m ignored: each motion stops at its goal"), 2)
-        self.assertEqual(out.count("result: SUCCESSFUL (0)"), 5, out)
+        self.assertIn("== PTP to the program's start [0.3, 0.2, 0.1, 0.0, 0.5, 0.0]", out)
+        self.assertIn("== sequence of 4 items: LIN (blend 20 mm), LIN (blend 20 mm), LIN, CIRC", out)
+        self.assertRegex(out, r"plan: SUCCESS, 4 items, [0-9]+ points, duration [0-9.]+ s, 1 stops, 2 blends")
+        blends = re.findall(r"blend [12]: radius ([0-9.]+) mm, TCP at most ([0-9.]+) mm from the junction, "
+                            r"slowest TCP speed ([0-9.]+) m/s", out)
+        self.assertEqual(len(blends), 2, out)
+        for radius, distance, speed in blends:
+            self.assertLessEqual(float(distance), float(radius), out)
+            self.assertGreater(float(speed), 0.0, out)       # blended: the TCP never stops in a blend
+        self.assertEqual(out.count("result: SUCCESSFUL (0)"), 2, out)   # the PTP, then the sequence
         errors = [float(e) for e in re.findall(r"path error: max ([0-9.]+) mm", out)]
-        self.assertEqual(len(errors), 5, out)
-        self.assertLess(max(errors[1:]), PATH_ERROR_LIMIT_MM, out)
+        self.assertEqual(len(errors), 2, out)
+        self.assertLess(errors[1], PATH_ERROR_LIMIT_MM, out)
+
+    def test_9_a_program_already_at_its_start_plans_only_without_moving(self):
+        path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                            "config", "programs", "square.yaml")
+        code, out = move("program", path, "--plan-only")
+        self.assertEqual(code, 0, out)
+        self.assertNotIn("result:", out)
+        self.assertRegex(out, r"plan: SUCCESS, 4 items")
 
 
 if __name__ == "__main__":

@@ -57,27 +57,41 @@ def test_a_wrong_invocation_is_one_line_and_exit_status_2(args, words):
 
 
 @pytest.mark.parametrize("text, words", [
-    ("{type: lin}\n", "must be a non-empty YAML list of motions"),
-    ("- {type: ptp, joints: [0, 0, 0, 0, 0.5, 0]}\n- {type: jog}\n", "motion 2: needs type: ptp, lin or circ"),
-    ("- {type: lin, xyz: [0, 0.1]}\n", "motion 1: the following arguments are required: z"),
-    ("- {type: circ, xyz: [0, 0, 0.1], relative: true}\n", "motion 1: one of the arguments --interim --center"),
-    ("- {type: lin, xyz: [0, 0, 0.1], sped: 0.2}\n", "motion 1: unrecognized arguments: --sped 0.2"),
+    ("- {type: lin, offset: [0, 0.1, 0]}\n", "a program is a mapping with a non-empty list 'items'"),
+    ("items: []\n", "a program is a mapping with a non-empty list 'items'"),
+    ("items:\n  - {type: PTP, joints: [0, 0, 0, 0, 0.5, 0]}\n  - {type: jog, offset: [0, 0, 0]}\n",
+     "items[1].type = 'jog' must be PTP, LIN or CIRC"),
+    ("items:\n  - {type: LIN}\n", "items[0] needs exactly one of joints, position or offset, got none"),
+    ("items:\n  - {type: CIRC, offset: [0, 0, 0.1]}\n", "items[0] (CIRC) needs exactly one of interim"),
+    ("items:\n  - {type: LIN, offset: [0, 0, 0.1], interim: [0, 0, 0]}\n", "items[0] (LIN) has interim"),
+    ("items:\n  - {type: LIN, offset: [0, 0, 0.1], sped: 0.2}\n", "items[0] has unknown keys ['sped']"),
+    ("items:\n  - {type: LIN, offset: [0, 0, 0.1], speed: fast}\n", "items[0].speed = 'fast' must be a finite"),
+    ("items:\n  - {type: LIN, offset: [0, 0, 0.1], blend_radius: -0.01}\n", "items[0].blend_radius = -0.01 must be"),
+    ("items:\n  - {type: LIN, offset: [0, 0, 0.1]}\nloop: true\n", "the program has unknown keys ['loop']"),
     ("- [1, 2\n", "program"),
 ])
-def test_a_wrong_program_is_one_line_naming_the_motion_and_exit_status_2(program, text, words):
+def test_a_wrong_program_is_one_line_naming_the_item_and_exit_status_2(program, text, words):
     code, out, err = move("program", program(text))
     assert code == 2, (out, err)
     assert len(err.splitlines()) == 1, err
     assert words in err
 
 
-def test_the_shipped_program_parses():
-    from industrial_motion.ros.move_cli import program_motions
+@pytest.mark.parametrize("name", ["square.yaml", "rectangle_circ.yaml"])
+def test_the_shipped_programs_have_the_shape_of_a_program(name):
+    from industrial_motion.ros.move_cli import program_file
 
-    motions = program_motions(os.path.join(REPO, "config", "programs", "square.yaml"))
-    assert [m.motion for m, _ in motions] == ["ptp", "lin", "lin", "lin", "circ"]
-    assert [b for _, b in motions] == [None, 0.02, 0.02, None, None]
-    assert motions[4][0].interim == [0.0, -0.05, 0.05] and motions[4][0].relative
+    program = program_file(os.path.join(REPO, "config", "programs", name))
+    assert len(program["start"]) == 6 and program["items"]
+
+
+def test_the_shipped_square_program_loads_as_a_sequence_with_its_blends():
+    from industrial_motion.model.robot import load_robot_by_name
+    from industrial_motion.planning.program import load_program
+
+    items = load_program(os.path.join(REPO, "config", "programs", "square.yaml"), load_robot_by_name())
+    assert [i.request.motion_type.name for i in items] == ["LIN", "LIN", "LIN", "CIRC"]
+    assert [i.blend_radius for i in items] == [0.02, 0.02, 0.0, 0.0]
 
 
 def test_without_a_master_a_valid_motion_says_so_in_one_line_and_exits_1():

@@ -20,6 +20,11 @@ except ImportError:  # pragma: no cover - reported when the master is started
 #: AL states (ETG.1000.6 AL control/status register 0x0130).
 AL_INIT, AL_PREOP, AL_BOOT, AL_SAFEOP, AL_OP, AL_ERROR_FLAG = 0x01, 0x02, 0x03, 0x04, 0x08, 0x10
 AL_STATE_NAMES = {0: "NONE", 1: "INIT", 2: "PRE-OP", 3: "BOOT", 4: "SAFE-OP", 8: "OP"}
+#: SOEM ``read_state`` reads the AL status of every slave in one frame; a reply taken from another frame (a
+#: late process-data reply arriving on a reused datagram index: SOEM matches replies by index only) gives
+#: values no AL status register holds (e.g. a statusword 0x1237). Reads until every value is one an ESC can
+#: hold, at most this many times.
+AL_READ_ATTEMPTS = 3
 #: SOEM's EC_NOFRAME: receive_processdata's working counter when no frame came back.
 EC_NOFRAME = -1
 
@@ -42,6 +47,12 @@ def al_status_text(code) -> str:
     if pysoem is not None:
         return pysoem.al_status_code_to_string(code)
     return "unknown"
+
+
+def is_al_status(value) -> bool:
+    """True when ``value`` is one an AL status register (0x0130) holds: a state of :data:`AL_STATE_NAMES`
+    (0 = the slave did not answer), optionally with the error flag 0x10, nothing in the upper bits."""
+    return 0 <= value <= (AL_ERROR_FLAG | 0x0F) and (value & 0x0F) in AL_STATE_NAMES
 
 
 def al_state_text(state) -> str:
@@ -106,6 +117,7 @@ class BusHealth:
         self._fault: Optional[BusFault] = None
         self._al_states = [0] * n
         self._al_status_codes = [0] * n
+        self.garbled_reads = 0
 
     @property
     def fault(self) -> Optional[BusFault]:
@@ -128,13 +140,23 @@ class BusHealth:
                 self._fault = fault
 
     def read_al_states(self, bus) -> int:
-        """SOEM ``read_state``; keep AL state and status code of every slave. Returns the lowest state."""
-        lowest = bus.read_state()
-        states = [s.state for s in bus.slaves]
-        codes = [s.al_status for s in bus.slaves]
+        """SOEM ``read_state``; keep AL state and status code of every slave. Returns the lowest state.
+
+        A read whose values are not AL states (:func:`is_al_status`) is repeated, up to
+        :data:`AL_READ_ATTEMPTS` reads; a slave whose value never is one keeps its last valid state and
+        code (``garbled_reads`` counts the discarded reads)."""
+        for _ in range(AL_READ_ATTEMPTS):
+            lowest = bus.read_state()
+            states = [int(s.state) for s in bus.slaves]
+            codes = [int(s.al_status) for s in bus.slaves]
+            if all(map(is_al_status, states)):
+                break
+            self.garbled_reads += 1
         with self._lock:
-            self._al_states, self._al_status_codes = states, codes
-        return lowest
+            keep = [not is_al_status(st) for st in states]
+            self._al_states = [old if bad else st for st, old, bad in zip(states, self._al_states, keep)]
+            self._al_status_codes = [old if bad else c for c, old, bad in zip(codes, self._al_status_codes, keep)]
+            return min(st & 0x0F for st in self._al_states) if any(keep) else lowest
 
     def al(self) -> Tuple[Tuple[int, ...], Tuple[int, ...]]:
         """(AL states, AL status codes) per slave as last read."""

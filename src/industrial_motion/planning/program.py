@@ -20,18 +20,12 @@ Errors are :class:`ProgramError` naming ``items[k].field`` and the value.
 import numpy as np
 import yaml
 
-from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics import fk
 from industrial_motion.model.rotations import rpy_matrix
 from industrial_motion.planning.generators import AuxMode, MotionRequest, MotionType
+from industrial_motion.planning.program_format import (AUX_KEYS, GOAL_KEYS, ProgramError, check_number,
+                                                       check_program_shape)
 from industrial_motion.planning.sequence import SequenceItem
-
-ITEM_KEYS = {"type", "joints", "position", "rpy", "offset", "rotate_rpy", "interim", "centre", "interim_offset",
-             "centre_offset", "speed", "velocity_scaling", "acceleration_scaling", "blend_radius"}
-
-
-class ProgramError(InvalidInput):
-    """A program file or one of its items is malformed."""
 
 
 def _vector(item, key, k, size):
@@ -45,22 +39,13 @@ def _vector(item, key, k, size):
     return v
 
 
-def _number(item, key, k, default=0.0):
-    value = item.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise ProgramError(f"items[{k}].{key} = {value!r} must be a finite number")
-    return float(value)
-
-
 def _goal(item, k, previous, n_joints):
     """(goal joints or None, goal pose or None) of item k; ``previous`` is the previous goal pose."""
-    given = [key for key in ("joints", "position", "offset") if key in item]
-    if len(given) != 1:
-        raise ProgramError(f"items[{k}] needs exactly one of joints, position or offset, got {given or 'none'}")
-    if given[0] == "joints":
+    (given,) = [key for key in GOAL_KEYS if key in item]   # exactly one: check_program_shape
+    if given == "joints":
         return _vector(item, "joints", k, n_joints), None
     pose = previous.copy()
-    if given[0] == "position":
+    if given == "position":
         pose[:3, 3] = _vector(item, "position", k, 3)
         if "rpy" in item:
             pose[:3, :3] = rpy_matrix(*_vector(item, "rpy", k, 3))
@@ -72,19 +57,14 @@ def _goal(item, k, previous, n_joints):
 
 
 def _aux(item, k, start_point):
-    given = [key for key in ("interim", "centre", "interim_offset", "centre_offset") if key in item]
-    if len(given) != 1:
-        raise ProgramError(f"items[{k}] (CIRC) needs exactly one of interim, centre, interim_offset or "
-                           f"centre_offset, got {given or 'none'}")
-    key = given[0]
+    (key,) = [key for key in AUX_KEYS if key in item]   # exactly one: check_program_shape
     point = _vector(item, key, k, 3) + (start_point if key.endswith("_offset") else 0.0)
     return point, AuxMode.CENTER if key.startswith("centre") else AuxMode.INTERIM
 
 
 def program_items(program, model, q_start=None):
     """SequenceItems of a parsed program (dict); the start is ``program['start']`` or ``q_start`` (rad)."""
-    if not isinstance(program, dict) or not isinstance(program.get("items"), list) or not program["items"]:
-        raise ProgramError("a program is a mapping with a non-empty list 'items'")
+    kinds = check_program_shape(program)
     q_start = program.get("start", q_start)
     try:
         q_start = None if q_start is None else np.asarray(q_start, dtype=float)
@@ -95,21 +75,13 @@ def program_items(program, model, q_start=None):
                            f"(start: [...] or the caller's current state), got {q_start!r}")
     previous = fk(model, q_start)
     items = []
-    for k, item in enumerate(program["items"]):
-        if not isinstance(item, dict):
-            raise ProgramError(f"items[{k}] = {item!r} must be a mapping")
-        unknown = sorted(set(item) - ITEM_KEYS)
-        if unknown:
-            raise ProgramError(f"items[{k}] has unknown keys {unknown} (known: {sorted(ITEM_KEYS)})")
-        kind = str(item.get("type", "")).upper()
-        if kind not in MotionType.__members__:
-            raise ProgramError(f"items[{k}].type = {item.get('type')!r} must be PTP, LIN or CIRC")
+    for k, (item, kind) in enumerate(zip(program["items"], kinds)):
         goal_q, goal_pose = _goal(item, k, previous, model.n_joints)
         aux, mode = _aux(item, k, previous[:3, 3]) if kind == "CIRC" else (None, AuxMode.INTERIM)
         request = MotionRequest(MotionType[kind], q_start if k == 0 else None, goal_q, goal_pose,
-                                aux, mode, _number(item, "speed", k), _number(item, "velocity_scaling", k),
-                                _number(item, "acceleration_scaling", k))
-        items.append(SequenceItem(request, _number(item, "blend_radius", k)))
+                                aux, mode, check_number(item, "speed", k), check_number(item, "velocity_scaling", k),
+                                check_number(item, "acceleration_scaling", k))
+        items.append(SequenceItem(request, check_number(item, "blend_radius", k)))
         previous = fk(model, goal_q) if goal_q is not None else goal_pose
     return items
 

@@ -7,6 +7,7 @@ publishes ``joint_states`` (sensor_msgs/JointState, measured), ``hardware/status
 period, contiguous across messages) from their own threads; the cycle loop belongs to the hardware.
 """
 import threading
+import time
 
 import rospy
 from sensor_msgs.msg import JointState
@@ -22,6 +23,8 @@ DEFAULT_JOINT_STATE_RATE = 500.0
 DEFAULT_STATUS_RATE = 100.0
 #: Hz, default hardware/cycle_periods rate (~100 periods per message at a 1 ms bus cycle).
 DEFAULT_CYCLE_PERIODS_RATE = 10.0
+#: s, at most one log line per publisher this often when its message cannot be built or sent.
+PUBLISH_ERROR_LOG_PERIOD = 5.0
 
 
 class HardwareNode:
@@ -43,6 +46,7 @@ class HardwareNode:
         self.status_rate = float(status_rate)
         self.cycle_periods_rate = float(cycle_periods_rate)
         self.rejected_chunks = 0
+        self.publish_errors = 0
         #: Periods the hardware's ring buffer dropped before they were published (publisher stalled).
         self.lost_periods = 0
         self._next_period_cycle = 0
@@ -79,12 +83,17 @@ class HardwareNode:
             try:
                 publish()
                 rate.sleep()
-            except rospy.ROSException:
+            except Exception as exc:  # noqa: BLE001 - a publisher thread must outlive one bad message
                 # Publishing or sleeping during shutdown (ROSInterruptException is a subclass); topics
                 # close before is_shutdown() turns true, so ask for a requested shutdown too.
                 if rospy.is_shutdown() or rospy.core.is_shutdown_requested():
                     return
-                raise
+                # Anything else is logged and the loop goes on: a thread that died here would leave its
+                # topic silent (hardware/status: the trajectory server would never see a fault).
+                self.publish_errors += 1
+                rospy.logerr_throttle(PUBLISH_ERROR_LOG_PERIOD, "%s: %s: %s (%d errors so far; publishing goes on)",
+                                      publish.__name__, type(exc).__name__, exc, self.publish_errors)
+                time.sleep(1.0 / rate_hz)
 
     def _publish_joint_state(self):
         self._joint_pub.publish(joint_state_to_msg(self.hardware.read()))

@@ -1,5 +1,5 @@
-"""The ``move`` command-line tool: plan one motion (or a YAML program of motions) with the
-motion_planner, execute it on the trajectory server, print the result and the measured path error.
+"""The ``move`` command-line tool: plan one motion (or a YAML program, as one blended motion sequence) with
+the motion_planner, execute it on the trajectory server, print the result and the measured path error.
 
 Usage errors are one line on stderr and exit status 2, before anything connects to ROS: the module
 imports only the standard library at the top; rospy, the messages and the kinematics are imported
@@ -23,18 +23,25 @@ EXAMPLES = {
     "ptp": """examples:
   move ptp --joints 0 0 0 0 0.5 0                  joint goal, rad, planning-group order
   move ptp 0.4 0 0.6 --rpy 3.1416 0 0 --planner RRTstar   pose goal, OMPL planner of your choice""",
-    "program": """A program is a YAML list of motions run one after another; each item has `type` (ptp, lin,
-circ) and the options of `move <type>` as keys (dashes or underscores), e.g.
+    "program": """A program is a YAML mapping: an optional `start` (joint values, rad) and a list of `items`, each
+a PTP, LIN or CIRC with its goal and options (SI units: m, rad, m/s; poses in the base frame):
 
-  - {type: ptp, joints: [0, 0, 0, 0, 0.5, 0]}
-  - {type: lin, xyz: [0, 0.1, -0.05], relative: true, speed: 0.2}
-  - {type: circ, xyz: [0, -0.1, 0], interim: [0.05, -0.05, 0], relative: true}
+  start: [0.0, 0.0, 0.0, 0.0, 0.5, 0.0]
+  items:
+    - {type: LIN, offset: [0.0, 0.15, 0.0], speed: 0.25, blend_radius: 0.02}
+    - {type: CIRC, offset: [0.0, -0.15, 0.0], interim_offset: [-0.04, -0.075, 0.0], blend_radius: 0.02}
+    - {type: PTP, joints: [0.0, 0.0, 0.0, 0.0, 0.5, 0.0], velocity_scaling: 0.5}
 
-blend_radius is accepted and ignored (each motion stops at its goal); the program stops at the first
-failed motion.
+Goals: joints, position (+ rpy) or offset (from the previous goal); a CIRC takes interim, centre,
+interim_offset or centre_offset. The whole program is planned as one motion sequence
+(motion_planner/plan_sequence) and executed as one trajectory: inside the sphere of blend_radius (m)
+around a goal the TCP flows into the next item without stopping; blend_radius 0 (the default, and
+always on the last item) stops there. Without `start` the program starts where the robot is; with
+it, a PTP to the start runs first when the robot is elsewhere.
 
 example:
-  move program config/programs/square.yaml""",
+  move program config/programs/rectangle_circ.yaml
+  move program config/programs/square.yaml --plan-only""",
 }
 
 
@@ -80,7 +87,7 @@ def parser(cls=OneLineParser):
                         "it and print the result code, the durations and the measured TCP path error. Exit status "
                         "0 success, 1 planning or execution failed, 2 wrong invocation.",
                         epilog="examples:\n" + "\n".join(EXAMPLES[k].split("\n", 1)[1] for k in ("lin", "circ", "ptp"))
-                        + "\n  move program config/programs/square.yaml       a YAML list of motions"
+                        + "\n  move program config/programs/square.yaml       a YAML program: one blended sequence"
                         "\n\nmove <motion> --help shows the options and examples of one motion.",
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = top.add_subparsers(dest="motion", metavar="{ptp,lin,circ,program}", required=True, parser_class=cls,
@@ -106,9 +113,13 @@ def parser(cls=OneLineParser):
     ptp.add_argument("--planner", default="", help="OMPL planner (default RRTConnect)")
     ptp.add_argument("--planning-time", type=float, default=0.0, help="s, OMPL time limit (0 = planner default)")
     _common(ptp, False)
-    program = sub.add_parser("program", help="run a YAML list of motions", epilog=EXAMPLES["program"],
-                             formatter_class=fmt, description="Run the motions of a YAML program one after another.")
-    program.add_argument("file", help="YAML program (a list of motions)")
+    program = sub.add_parser("program", help="run a YAML program as one blended motion sequence",
+                             epilog=EXAMPLES["program"], formatter_class=fmt,
+                             description="Plan the items of a YAML program as one motion sequence (blend radii "
+                             "honoured) and execute it.")
+    program.add_argument("file", help="YAML program (start, items)")
+    program.add_argument("--plan-only", action="store_true", help="plan and print the answer, do not move")
+    program.add_argument("--timeout", type=float, default=120.0, help="s to wait for the execution result")
     return top
 
 
@@ -147,61 +158,38 @@ def parse(argv):
     return args
 
 
-def program_motions(path):
-    """(argparse Namespace, blend radius or None) of every motion of a YAML program (raises UsageError)."""
+def program_file(path):
+    """The parsed YAML program at ``path``, its shape checked (planning/program_format.py) with the standard
+    library and PyYAML only; raises UsageError naming the file and ``items[k].field``."""
     import yaml
+
+    from industrial_motion.planning.program_format import ProgramError, check_program_shape
 
     try:
         with open(path) as f:
-            items = yaml.safe_load(f)
+            program = yaml.safe_load(f)
     except (OSError, yaml.YAMLError) as exc:
         raise UsageError(f"program {path}: {exc}".replace("\n", " ")) from None
-    if not isinstance(items, list) or not items:
-        raise UsageError(f"program {path} must be a non-empty YAML list of motions")
-    motions = []
-    for k, item in enumerate(items, 1):
-        where = f"program {path} motion {k}"
-        if not isinstance(item, dict) or item.get("type") not in ("ptp", "lin", "circ"):
-            raise UsageError(f"{where}: needs type: ptp, lin or circ (got {item!r})")
-        item = dict(item)
-        argv, blend = [item.pop("type")], item.pop("blend_radius", None)
-        for key, value in item.items():
-            if key == "xyz":
-                argv += [str(v) for v in value]
-                continue
-            flag = "--" + str(key).replace("_", "-")
-            if value is True:
-                argv.append(flag)
-            elif value is not False:
-                argv += [flag] + [str(v) for v in (value if isinstance(value, list) else [value])]
-        try:
-            motions.append((_check(parser(RaisingParser).parse_args(argv)), blend))
-        except UsageError as exc:
-            raise UsageError(f"{where}: {exc}") from None
-    return motions
+    try:
+        check_program_shape(program)
+    except ProgramError as exc:
+        raise UsageError(f"program {path}: {exc}") from None
+    return program
 
 
 def main(argv):
     """Entry point of scripts/move; returns the exit status."""
     args = parse(argv)
+    program = None
     if args.motion == "program":
         try:
-            motions = program_motions(args.file)
+            program = program_file(args.file)
         except UsageError as exc:
             sys.stderr.write(f"move: error: {exc}\n")
             return 2
-    else:
-        motions = [(args, None)]
     from industrial_motion.ros.move_run import MoveRunner  # rospy and the messages: only now
 
     runner = MoveRunner()
     if not runner.connect():
         return 1
-    for k, (motion, blend) in enumerate(motions, 1):
-        if len(motions) > 1:
-            note = f"; blend_radius {blend} m ignored: each motion stops at its goal" if blend else ""
-            print(f"== motion {k}/{len(motions)}: {motion.motion}{note}", flush=True)
-        status = runner.run(motion)
-        if status != 0:
-            return status
-    return 0
+    return runner.run_program(program, args) if program is not None else runner.run(args)

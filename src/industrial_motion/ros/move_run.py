@@ -1,11 +1,13 @@
-"""The ROS side of the ``move`` tool (``industrial_motion.ros.move_cli`` parses): one PlanMotion request,
-the FollowJointTrajectory goal, the recorded joint_states and the measured TCP path error.
+"""The ROS side of the ``move`` tool (``industrial_motion.ros.move_cli`` parses): one PlanMotion request (or
+one PlanSequence request of a YAML program), the FollowJointTrajectory goal, the recorded joint_states and
+the measured TCP path error.
 
 The request carries relative goals and kept orientations as PlanMotion's ``relative_position`` /
 ``keep_orientation``, so nothing geometric is computed before the plan is asked for; the robot model
 and the kinematics are imported and built in a thread while the motion runs (needed only for the
 path error afterwards).
 """
+import argparse
 import sys
 import threading
 
@@ -24,6 +26,9 @@ RECORD_TAIL = 0.05
 #: FRAME_TRANSFORM_FAILURE.
 USAGE_CODES = (MoveItErrorCode.INVALID_GOAL_CONSTRAINTS, MoveItErrorCode.FRAME_TRANSFORM_FAILURE)
 PLANNER_SERVICE = "motion_planner/plan_motion"
+SEQUENCE_SERVICE = "motion_planner/plan_sequence"
+#: rad, a program's ``start`` farther than this from the measured joints (any joint) gets a PTP there first.
+START_TOLERANCE = 1e-3
 
 PLAN_NAMES = {v: k for k, v in vars(MoveItErrorCode).items() if isinstance(v, int)}
 RESULT_NAMES = {v: k for k, v in vars(FollowJointTrajectoryErrorCode).items() if isinstance(v, int)}
@@ -134,9 +139,15 @@ class MoveRunner:
             print(f"warning: {line}")
         if args.plan_only or res.trajectory_points < 2:
             return 0
-        return self._execute(args, res, analysis)
 
-    def _execute(self, args, res, analysis):
+        def model_of():
+            analysis.join()
+            return analysis.model, analysis.error
+        return self._execute(args, res, model_of)
+
+    def _execute(self, args, res, model_of):
+        """Send ``res.trajectory`` as a FollowJointTrajectory goal, wait for the result, print it and the path
+        error (``model_of()`` -> (robot model or None, why not)); returns the exit status."""
         import actionlib
         from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
 
@@ -157,12 +168,104 @@ class MoveRunner:
         result = client.get_result()
         print(f"result: {RESULT_NAMES.get(result.error_code, '?')} ({result.error_code}) {result.error_string}".rstrip())
         print(f"duration: {t_done - t_send:.3f} s executed (planned {res.trajectory_duration:.3f} s)")
-        analysis.join()
-        if analysis.model is None:
-            print(f"path error: not measured (robot model: {analysis.error})")
+        model, error = model_of()
+        if model is None:
+            print(f"path error: not measured (robot model: {error})")
         else:
-            print_path_error(args, res, analysis.model, q_recorded)
+            print_path_error(args, res, model, q_recorded)
         return 0 if result.error_code == FollowJointTrajectoryErrorCode.SUCCESSFUL else 1
+
+
+    def run_program(self, program, args):
+        """Plan a YAML program (shape checked by move_cli.program_file) as one motion sequence through
+        ``motion_planner/plan_sequence`` and execute its one trajectory; returns the exit status."""
+        from industrial_motion.planning.program import ProgramError, program_items
+        from industrial_motion.ros.params import robot_from_params
+        from industrial_motion.ros.sequence_service import sequence_request
+        from industrial_motion.srv import PlanSequence
+
+        model = robot_from_params()
+        q_now = _measured_positions(model.joint_names)
+        if q_now is None:
+            print(f"move: no joint_states within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
+            return 1
+        try:
+            items = program_items(program, model, q_now)   # every value checked before anything moves
+        except ProgramError as exc:
+            sys.stderr.write(f"move: error: program {args.file}: {exc}\n")
+            return 2
+        if program.get("start") is not None:
+            status, q_now = self._to_program_start(program["start"], q_now, model.joint_names, args)
+            if status is not None:
+                return status
+            if not args.plan_only:
+                items = program_items(dict(program, start=q_now.tolist()), model)   # from where the robot stands
+        print(f"== sequence of {len(items)} items: " + ", ".join(
+            i.request.motion_type.name + (f" (blend {i.blend_radius * 1e3:g} mm)" if i.blend_radius else "")
+            for i in items), flush=True)
+        try:
+            rospy.wait_for_service(SEQUENCE_SERVICE, timeout=STACK_WAIT_TIMEOUT)
+        except rospy.ROSException:
+            print(f"move: {SEQUENCE_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
+            return 1
+        res = rospy.ServiceProxy(SEQUENCE_SERVICE, PlanSequence)(
+            sequence_request(items, model.joint_names, model.base_link))
+        name = PLAN_NAMES.get(res.error_code, "?")
+        if res.error_code in USAGE_CODES:
+            sys.stderr.write(f"move: error: {name} ({res.error_code}): {res.error_message}\n")
+            return 2
+        if res.error_code != MoveItErrorCode.SUCCESS:
+            print(f"plan: {name} ({res.error_code}): {res.error_message}")
+            return 1
+        print_sequence_plan(res, len(items))
+        if args.plan_only:
+            return 0
+        args.motion, args.frame = "program", ""
+        return self._execute(args, res, lambda: (model, None))
+
+    def _to_program_start(self, start, q_now, joint_names, args):
+        """(exit status or None to go on, joints then measured): a PTP to the program's ``start`` when the
+        robot is farther than START_TOLERANCE from it (with --plan-only only a note: nothing moves)."""
+        import numpy as np
+
+        if np.max(np.abs(np.asarray(start, dtype=float) - q_now)) <= START_TOLERANCE:
+            return None, q_now
+        if args.plan_only:
+            print(f"planned from the program's start {list(start)}; the robot is elsewhere (not moved)")
+            return None, q_now
+        print(f"== PTP to the program's start {list(start)}", flush=True)
+        status = self.run(argparse.Namespace(
+            motion="ptp", joints=list(start), xyz=[], frame="", relative=False, rpy=None, speed=0.0,
+            velocity_scaling=0.0, acceleration_scaling=0.0, planner="", planning_time=0.0, plan_only=False,
+            timeout=args.timeout))
+        if status != 0:
+            return status, q_now
+        q_now = _measured_positions(joint_names)
+        return (None, q_now) if q_now is not None else (1, None)
+
+
+def _measured_positions(joint_names):
+    """The next joint_states message's positions in ``joint_names`` order (numpy array, rad), None when none
+    comes within STACK_WAIT_TIMEOUT."""
+    import numpy as np
+    from industrial_motion.ros.conversions import ordered_positions
+
+    try:
+        msg = rospy.wait_for_message("joint_states", JointState, timeout=STACK_WAIT_TIMEOUT)
+    except rospy.ROSException:
+        return None
+    return np.asarray(ordered_positions(msg, list(joint_names))[0], dtype=float)
+
+
+def print_sequence_plan(res, n_items):
+    """Print a PlanSequence answer: duration, stops and, per blend, how far the TCP came from its junction
+    (against the radius) and its slowest speed there; the largest deviation from the programmed path."""
+    print(f"plan: SUCCESS, {n_items} items, {len(res.trajectory.points)} points, duration "
+          f"{res.trajectory_duration:.3f} s, {res.stops} stops, {len(res.blend_radius)} blends, max deviation "
+          f"outside the blends {res.max_path_deviation * 1e6:.2f} um, planning time {res.planning_time * 1e3:.1f} ms")
+    for k, (d, r, v) in enumerate(zip(res.blend_max_distance, res.blend_radius, res.blend_min_tcp_speed), 1):
+        print(f"blend {k}: radius {r * 1e3:.1f} mm, TCP at most {d * 1e3:.2f} mm from the junction, "
+              f"slowest TCP speed {v:.3f} m/s")
 
 
 class _Recorder:
