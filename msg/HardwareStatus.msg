@@ -12,6 +12,8 @@ uint64 underrun_count
 bool fault                # a fault stopped the motion; trajectory_server aborts its goal
 string fault_message      # names the slave/joint and the cause
 string[] joint_names
+float64[] position        # rad, joint_names order: measured in `cycle` (stamped header.stamp); pairs a
+                          # measurement with the setpoint row of the same cycle (empty: not reported)
 string[] drive_states     # CiA 402 state per joint (e.g. OPERATION_ENABLED, FAULT)
 uint16[] drive_error_codes  # CiA 402 0x603F per joint
 uint8[] slave_al_states   # EtherCAT AL state per slave (1 INIT, 2 PRE-OP, 4 SAFE-OP, 8 OP); empty for sim

@@ -127,6 +127,46 @@ def test_no_chunk_or_a_malformed_chunk_is_reported():
         reconstruct_setpoints([chunk(0, np.ones((2, 3)), names=("j1", "j2", "x"))], JOINTS)
 
 
+def test_positions_the_status_reports_are_paired_with_the_row_of_their_cycle_through_a_stall(tmp_path):
+    """A drive that follows its setpoint 2 mrad behind, a 40 ms stall at cycle 120: compared at the status
+    stamps (the knots of the cycle clock) the following error is the 2 mrad, at every sample; joint_states
+    stamped in wall time through the same stall, compared with the set at the same time, are not."""
+    from industrial_motion.viz.series import interpolate_set
+
+    rows = np.column_stack([np.linspace(0.0, 1.0, 300)] * 3)          # 1 rad in 300 cycles on every joint
+    def played(c):
+        return T0 + c * PERIOD + (0.04 if c > 120 else 0.0)
+    msgs = [("hardware/setpoints", chunk(0, rows), T0 - 0.01)]
+    for k in range(0, 300, 10):
+        m = status(k)
+        m.header.stamp = rospy.Time.from_sec(played(k))
+        m.joint_names = list(JOINTS)
+        m.position = (rows[k] - 0.002).tolist()
+        msgs.append(("hardware/status", m, played(k) + 0.0003))
+    for k in range(0, 300, 2):                                        # 500 Hz joint_states, wall-time stamps
+        msgs.append(("joint_states", joint_state(played(k), rows[k] - 0.002), played(k) + 0.0001))
+    path = str(tmp_path / "paired.bag")
+    write_bag(path, sorted(msgs, key=lambda x: x[2]))
+    bag = read_demo_bag(path, JOINTS)
+    actual = bag.actual
+    assert actual is bag.measured_at_cycles and len(actual.t) == 30
+    error = interpolate_set(bag.setpoint_times, bag.setpoints.positions, actual.t) - actual.positions
+    np.testing.assert_allclose(error, 0.002, atol=1e-9)
+    js = bag.joint_states
+    inside = (js.t > played(120)) & (js.t < played(130))
+    js_error = interpolate_set(bag.setpoint_times, bag.setpoints.positions, js.t) - js.positions
+    assert np.abs(js_error[inside] - 0.002).max() > 0.01              # the stall smeared over one interval
+
+
+def test_without_status_positions_the_joint_states_are_the_actual(tmp_path):
+    path = str(tmp_path / "old.bag")
+    write_bag(path, [("hardware/setpoints", chunk(0, np.zeros((20, 3))), T0),
+                     ("hardware/status", status(0), T0), ("hardware/status", status(10), T0 + 0.01),
+                     ("joint_states", joint_state(T0 + 0.002, [0.0, 0.0, 0.0]), T0 + 0.002)])
+    bag = read_demo_bag(path, JOINTS)
+    assert bag.measured_at_cycles is None and bag.actual is bag.joint_states
+
+
 def test_joint_states_status_and_cycle_clock_are_read(tmp_path):
     path = str(tmp_path / "all.bag")
     msgs = [("hardware/setpoints", chunk(0, np.zeros((50, 3))), T0)]
@@ -152,6 +192,37 @@ def test_joint_states_status_and_cycle_clock_are_read(tmp_path):
     assert bag.cycle_periods is None  # no hardware/cycle_periods recorded
     with rosbag.Bag(path) as b, pytest.raises(BagContentError, match="hardware/cycle_periods"):
         read_cycle_periods(b)
+
+
+def test_cycle_clock_follows_the_cycle_counter_through_stalls(tmp_path):
+    """The cycle counter holds while the bus has no valid process data: three 30 ms stalls early in a 2 s
+    run put cycle 2000 90 ms after T0 + 2 s. Every row outside the status intervals with a stall is placed
+    exactly, those inside within the stall; one line through every sample (the former clock) put most rows
+    more than 5 ms off."""
+    stalls = {200: 0.03, 300: 0.03, 350: 0.03}                      # cycle held -> s it was held
+    def played(c):                                                  # the true time of cycle c
+        return T0 + c * PERIOD + sum(d for k, d in stalls.items() if c > k)
+    path = str(tmp_path / "stalls.bag")
+    msgs = []
+    for k in range(0, 2001, 10):                                    # 100 Hz status, stamp = time of its cycle
+        m = status(k)
+        m.header.stamp = rospy.Time.from_sec(played(k))
+        msgs.append(("hardware/status", m, played(k) + 0.0003))
+    for k, d in stalls.items():                                     # statuses during a stall repeat the cycle
+        m = status(k)
+        m.header.stamp = rospy.Time.from_sec(played(k))
+        msgs.append(("hardware/status", m, played(k) + d / 2))
+    write_bag(path, sorted(msgs, key=lambda x: x[2]))
+    with rosbag.Bag(path) as bag:
+        clock = cycle_clock(read_status(bag))
+    cycles = np.arange(0, 2001)
+    truth = np.array([played(c) for c in cycles])
+    error = np.abs(clock.time_of(cycles) - truth)
+    assert error.max() <= 0.03 + 1e-6                               # at most the stall inside one interval
+    assert np.mean(error > 1e-6) < 0.03                             # exact except the 4 intervals with a stall
+    line = np.polyfit(cycles[::10], truth[::10], 1)                 # the former least-squares clock
+    assert np.mean(np.abs(np.polyval(line, cycles) - truth) > 0.005) > 0.5
+    assert clock.time_of(2100) == pytest.approx(played(2000) + 0.1, abs=1e-9)   # nominal period beyond
 
 
 def cycle_periods_msg(data, t):

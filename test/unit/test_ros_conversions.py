@@ -113,7 +113,8 @@ def test_status_message_carries_every_field():
 def test_status_message_has_every_dataclass_field_with_its_value():
     st = HardwareStatusData(stamp=1.0, hardware="ethercat", cycle=7, cycle_offset=-3, started_trajectory_ids=(4, 5),
                             started_first_cycles=(100, 200), started_cycles=(103, 260), delivery_margin_min=-60,
-                            delivery_margin_last=290, gaps_over_2ms=11, gaps_over_10ms=2, longest_gap=0.0215)
+                            delivery_margin_last=290, gaps_over_2ms=11, gaps_over_10ms=2, longest_gap=0.0215,
+                            joint_names=("a", "b"), position=(0.25, -1.5))
     msg = status_to_msg(st)
     for f in dataclasses.fields(HardwareStatusData):
         if f.name == "stamp":

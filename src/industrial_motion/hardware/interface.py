@@ -212,6 +212,7 @@ class HardwareStatusData:
     fault: bool = False
     fault_message: str = ""
     joint_names: Tuple[str, ...] = ()
+    position: Tuple[float, ...] = ()   # rad, measured in ``cycle`` (joint_names order)
     drive_states: Tuple[str, ...] = ()
     drive_error_codes: Tuple[int, ...] = ()
     slave_al_states: Tuple[int, ...] = ()

@@ -103,18 +103,20 @@ class SimulatedHardware(HardwareInterface):
 
     def status(self):
         with self._lock:
-            cycle = self._cycle
+            state = self._state  # the last completed cycle: its measurement and its number go together
+            cycle = state.cycle
             sp = self._last_setpoint
         mean, p99, pmax, jitter = self._stats.summary()
         running = self._running.is_set()
-        state = DRIVE_STATE_OPERATION_ENABLED if running else DRIVE_STATE_SWITCH_ON_DISABLED
+        drive_state = DRIVE_STATE_OPERATION_ENABLED if running else DRIVE_STATE_SWITCH_ON_DISABLED
         n = len(self._joint_names)
         return HardwareStatusData(
-            stamp=self.stamp_of(cycle), hardware="sim", cycle=cycle, period=self._period,
+            stamp=state.stamp, hardware="sim", cycle=cycle, period=self._period,
             buffer_depth=self._buffer.depth(cycle), trajectory_id=0 if sp is None else sp.trajectory_id,
             moving=False if sp is None else sp.moving, underrun=self._buffer.underrun,
             underrun_count=self._buffer.underrun_count, fault=bool(self._fault), fault_message=self._fault,
-            joint_names=self._joint_names, drive_states=(state,) * n, drive_error_codes=(0,) * n,
+            joint_names=self._joint_names, position=tuple(float(v) for v in state.position),
+            drive_states=(drive_state,) * n, drive_error_codes=(0,) * n,
             deadline_misses=self._stats.deadline_misses, cycle_period_mean=mean, cycle_period_p99=p99,
             cycle_period_max=pmax, cycle_jitter_max=jitter, **self._buffer.status_fields(),
             **self._gaps.status_fields())

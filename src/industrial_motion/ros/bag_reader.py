@@ -6,9 +6,9 @@ replacement rule (docs/architecture.md, SetpointChunk.msg): a chunk drops every 
 at or after its ``first_cycle``, then appends its own rows. Chunks are applied in the order they
 were recorded (the order the hardware received them).
 
-Bus cycles are mapped to time with the (cycle, header.stamp) pairs of ``hardware/status``: a
-least-squares line ``t = t0 + period_measured * cycle`` (the hardware stamps a status with the time
-of the cycle it reports).
+Bus cycles are mapped to time with the (cycle, header.stamp) pairs of ``hardware/status`` (the hardware
+stamps a status with the time of the cycle it reports): piecewise linear between them
+(:class:`CycleClock`), since the cycle counter holds through a stall of the bus.
 
 ``hardware/cycle_periods`` (msg/CyclePeriods) carries every measured start-to-start cycle period;
 consecutive messages are contiguous in ``first_cycle``, so the bag holds the per-cycle timing of
@@ -132,14 +132,32 @@ class CyclePeriodSeries:
 
 @dataclass(frozen=True)
 class CycleClock:
-    """Affine map bus cycle -> time, ``t = t0 + period * cycle`` (s)."""
+    """Map bus cycle -> time (s) through the hardware's own (cycle, stamp) samples (hardware/status):
+    piecewise linear between them, the nominal ``period`` before the first and after the last.
 
-    t0: float
+    The cycle counter is the clock of execution: it holds while no valid process data comes back
+    (ethercat/cycle.py), so over a run cycles and wall time are not proportional. One straight line
+    through every sample misplaces a row by the stalls accumulated since the middle of the run (30-50 ms
+    in a demo with a few host stalls: 0.1-0.2 rad of following error that never happened, at 3.6 rad/s);
+    between neighbouring samples (10 ms apart at 100 Hz) a row is off by at most the stall inside them.
+
+    Attributes
+    ----------
+    cycles : (S,) strictly increasing bus cycles of the samples
+    stamps : (S,) s, their header.stamp (the time of the cycle reported), non-decreasing
+    period : s, nominal cycle period
+    """
+
+    cycles: np.ndarray
+    stamps: np.ndarray
     period: float
 
     def time_of(self, cycles):
-        """Times (M,) s of bus ``cycles`` (M,)."""
-        return self.t0 + self.period * np.asarray(cycles, dtype=float)
+        """Times (M,) s of bus ``cycles`` (M,) (a scalar for a scalar)."""
+        c = np.asarray(cycles, dtype=float)
+        t = np.interp(c, self.cycles, self.stamps)
+        t = np.where(c < self.cycles[0], self.stamps[0] + (c - self.cycles[0]) * self.period, t)
+        return np.where(c > self.cycles[-1], self.stamps[-1] + (c - self.cycles[-1]) * self.period, t)
 
 
 def _column_index(chunk_names, joint_names, first_cycle):
@@ -251,6 +269,27 @@ def read_joint_states(bag, joint_names) -> JointStateSeries:
     return JointStateSeries(np.asarray(t)[order], np.asarray(q)[order], np.asarray(qd)[order], joint_names)
 
 
+def read_measured_at_cycles(bag, joint_names) -> Optional[JointStateSeries]:
+    """hardware/status ``position`` of an open bag as a :class:`JointStateSeries` (columns in ``joint_names``
+    order, velocities NaN): the first message of each cycle, in arrival order, cycles increasing; None
+    when no status carries every joint's position."""
+    joint_names = tuple(joint_names)
+    t, q, last = [], [], None
+    for _, msg in _messages(bag, STATUS_TOPIC):
+        names, position = list(msg.joint_names), getattr(msg, "position", ())   # older bags: no position field
+        if len(position) != len(names) or any(name not in names for name in joint_names):
+            continue
+        if last is not None and msg.cycle <= last:
+            continue   # the same cycle again (a stall holds it) or a count that restarted
+        last = msg.cycle
+        t.append(msg.header.stamp.to_sec())
+        q.append(np.asarray(position, dtype=float)[[names.index(name) for name in joint_names]])
+    if not t:
+        return None
+    q = np.asarray(q)
+    return JointStateSeries(np.asarray(t), q, np.full_like(q, np.nan), joint_names)
+
+
 def read_status(bag) -> StatusSeries:
     """hardware/status series of an open bag."""
     rows = _messages(bag, STATUS_TOPIC)
@@ -303,15 +342,16 @@ def read_cycle_periods(bag) -> CyclePeriodSeries:
 
 
 def cycle_clock(status: StatusSeries) -> CycleClock:
-    """Least-squares :class:`CycleClock` of the status (cycle, header.stamp) pairs.
-
-    With a single distinct cycle the nominal period is used as the slope."""
-    c = status.cycle.astype(float)
-    if len(np.unique(c)) < 2:
-        return CycleClock(float(status.stamp[0] - status.period * c[0]), status.period)
-    c_mean, t_mean = c.mean(), status.stamp.mean()
-    slope = float(np.sum((c - c_mean) * (status.stamp - t_mean)) / np.sum((c - c_mean) ** 2))
-    return CycleClock(float(t_mean - slope * c_mean), slope)
+    """:class:`CycleClock` of the status (cycle, header.stamp) pairs in arrival order: the first sample
+    of each cycle, and only cycles above every earlier one (a count that restarted is not mixed in)."""
+    if len(status.cycle) == 0:
+        raise BagContentError("no hardware/status message: bus cycles cannot be placed in time")
+    order = np.argsort(status.t_receive, kind="stable")
+    cycles, stamps = status.cycle[order].astype(float), status.stamp[order].astype(float)
+    ahead = np.ones(len(cycles), dtype=bool)
+    ahead[1:] = cycles[1:] > np.maximum.accumulate(cycles)[:-1]
+    cycles, stamps = cycles[ahead], np.maximum.accumulate(stamps[ahead])
+    return CycleClock(cycles, stamps, float(status.period))
 
 
 # ------------------------------------------------------------------------------ late starts
@@ -374,6 +414,16 @@ class DemoBag:
     offsets: np.ndarray            # (J,) int cycles, per chunk in arrival order
     chunk_trajectory_ids: np.ndarray  # (J,) uint64
     cycle_periods: Optional[CyclePeriodSeries] = None  # None: the bag has no hardware/cycle_periods
+    #: The positions hardware/status reports measured in its cycle, one per cycle, stamped with the time of
+    #: that cycle (the knots of ``clock``: the set at such a stamp is the row of the same cycle, exactly);
+    #: None when the status carries no positions (bags recorded before HardwareStatus.position).
+    measured_at_cycles: Optional[JointStateSeries] = None
+
+    @property
+    def actual(self) -> JointStateSeries:
+        """The measurements to compare with the set: ``measured_at_cycles`` when recorded (paired with the
+        setpoint row of their cycle), else ``joint_states`` (paired by time through ``clock``)."""
+        return self.measured_at_cycles if self.measured_at_cycles is not None else self.joint_states
 
     def late_starts(self):
         """dict trajectory_id -> largest offset (cycles) the hardware applied to its chunks (non-zero only)."""
@@ -392,6 +442,7 @@ def read_demo_bag(path, joint_names) -> DemoBag:
         joints = read_joint_states(bag, joint_names)
         status = read_status(bag)
         periods = read_cycle_periods(bag) if _messages(bag, CYCLE_PERIODS_TOPIC) else None
+        measured = read_measured_at_cycles(bag, joint_names)
     msgs = [m for _, m in rows]
     chunks = reconstruct_setpoints(msgs, joint_names)
     offsets = chunk_offsets([t for t, _ in rows], [m.first_cycle for m in msgs], [m.num_cycles for m in msgs],
@@ -399,4 +450,4 @@ def read_demo_bag(path, joint_names) -> DemoBag:
     played = reconstruct_setpoints(msgs, joint_names, offsets)
     clock = cycle_clock(status)
     return DemoBag(played, clock.time_of(played.cycles), joints, status, clock, chunks, offsets,
-                   np.array([m.trajectory_id for m in msgs], dtype=np.uint64), periods)
+                   np.array([m.trajectory_id for m in msgs], dtype=np.uint64), periods, measured)

@@ -159,6 +159,7 @@ def status_to_msg(status: HardwareStatusData):
                  "longest_gap"):
         setattr(msg, name, getattr(status, name))
     msg.joint_names = list(status.joint_names)
+    msg.position = [float(v) for v in status.position]
     msg.drive_states = list(status.drive_states)
     msg.drive_error_codes = [int(c) for c in status.drive_error_codes]
     msg.slave_al_states = bytes(int(c) for c in status.slave_al_states)

@@ -8,8 +8,9 @@ plots draw), over the motion's window [goal sent, result received]:
 
 - *planned* deviation of a LIN / CIRC: max distance of the TCP of the played 1 kHz setpoints from
   the ideal line segment (paper Eq. 1-3) or circle (Eq. 4-7) through the commanded points;
-- *executed* deviation: the same for the TCP of the measured ``joint_states``;
-- *TCP tracking error*: max |FK(q_actual(t)) - FK(q_set(t))| at the joint_states stamps;
+- *executed* deviation: the same for the TCP of the measured positions (hardware/status ``position``,
+  else ``joint_states``: :attr:`industrial_motion.ros.bag_reader.DemoBag.actual`);
+- *TCP tracking error*: max |FK(q_actual(t)) - FK(q_set(t))| at the measurements (the set of their cycle);
 - *following error* per joint: max |q_actual(t) - q_set(t)| (rad);
 - *peak jerk* per joint: max |d(acceleration)/dt| of the planned trajectory (rad/s^3).
 
@@ -639,8 +640,9 @@ def _report_content(metrics, cycles, title, facts, joint_names, skipped, toleran
     explanation = (
         "Every number is the maximum of a line in the figures below, over the motion's window (goal sent .. "
         "result). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
-        "deviation: FK of the measured joint_states vs. the same; TCP tracking error: |TCP actual − TCP set| at "
-        "the same instant; following error: |q_actual − q_set| at the joint_states stamps; peak jerk: of the "
+        "deviation: FK of the measured positions vs. the same; TCP tracking error: |TCP actual − TCP set| in "
+        "the same cycle; following error: |q_actual − q_set| per measurement (hardware/status reports each position "
+        "with its cycle: compared with the setpoint row of that cycle); peak jerk: of the "
         "planned trajectory, per joint. Bus-cycle statistics and histogram: every start-to-start cycle period the "
         "hardware measured during the recording (hardware/cycle_periods), deadline miss = period > "
         f"{DEADLINE_MISS_FACTOR:g} × nominal (counted, not judged: a host stall the bus survives).")

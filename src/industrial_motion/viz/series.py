@@ -7,7 +7,9 @@ the motions side by side without the idle time between them.
 
 Definitions (SI: s, rad, m; base frame):
 
-- ``q_ref``: the played 1 kHz setpoints linearly interpolated at the joint_states stamps;
+- ``q_ref``: the played 1 kHz setpoints linearly interpolated at the measurement stamps (with the
+  measurements hardware/status reports and its piecewise cycle clock, a stamp is a knot of the clock:
+  ``q_ref`` is then the setpoint row of the measurement's own cycle);
 - ``following_error = q_actual - q_ref`` per joint;
 - ``tcp_error = |FK(q_actual) - FK(q_ref)|``, the TCP tracking error at the same instant;
 - ``set_deviation`` / ``actual_deviation``: distance of the set / actual TCP from the ideal line
@@ -37,7 +39,7 @@ class MotionSeries:
     name, motion_type : str; result : str, the result name; succeeded : bool
     duration : s, t_end - t_start (0 when not executed)
     t_set : (M,) s; q_set : (M, n) rad; p_set : (M, 3) m — setpoints played in the window
-    t : (K,) s — joint_states stamps in the window (inside the setpoint span)
+    t : (K,) s — measurement stamps in the window (inside the setpoint span)
     q_actual, q_ref, following_error : (K, n) rad; p_actual, p_ref : (K, 3) m; tcp_error : (K,) m
     set_deviation : (M,) m; actual_deviation : (K,) m (NaN for a PTP)
     planned_t : (P,) s; planned_jerk : (P, n) rad/s^3 (empty when the plan has no accelerations)

@@ -113,6 +113,7 @@ class SlaveSnapshot:
     unplugged: bool
     control_cycles: int
     sync0_active: bool
+    fault_detail: str = ""  # the drive's own account of its last fault (e.g. the target step of 0x8612)
 
 
 class VirtualBus:
@@ -314,7 +315,8 @@ class VirtualBus:
                 al_status_code=esc.al_code, cia402_state=d.state, statusword=d.statusword(),
                 error_code=d.error_code, position_actual=d.measured, velocity_actual=d.v,
                 target_position=d.target, encoder_frozen=d.encoder_frozen,
-                unplugged=i >= self.unplugged_from, control_cycles=d.cycles, sync0_active=esc.sync0_active))
+                unplugged=i >= self.unplugged_from, control_cycles=d.cycles, sync0_active=esc.sync0_active,
+                fault_detail=d.fault_detail if d.error_code else ""))
         return out
 
     def register(self, slave, address, length):

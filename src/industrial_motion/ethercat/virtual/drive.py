@@ -119,6 +119,7 @@ class VirtualDrive(EscApplication):
                                       TXPDO_MAPPING: (coe.OBJECT_CODE_RECORD, coe.PDO_MAPPING_TYPE)})
         self.last_step_ns = None
         self.cycles = 0
+        self.fault_detail = ""  # why the last fault this drive raised itself was raised (diagnostics)
         self._sync0_generation = -1
         self._sync0_events = 0
 
@@ -509,6 +510,9 @@ class VirtualDrive(EscApplication):
         # the phase of the frames relative to the drive's own cycles
         limit = self.max_velocity * self.period * TARGET_STEP_TOLERANCE
         if abs(target - self.target) > limit:
+            self.fault_detail = (f"target step {target - self.target:+.0f} counts > {limit:.0f} counts "
+                                 f"(0x607F x period x {TARGET_STEP_TOLERANCE:g}): target {self.target:.0f} -> {target:.0f} "
+                                 f"after control cycle {self.cycles}")
             self.raise_fault(ERROR_REFERENCE_LIMIT)
             return
         self.target = target
@@ -517,6 +521,8 @@ class VirtualDrive(EscApplication):
         """Enter Fault reaction active with 0x603F = ``code`` (transition 13)."""
         if self.state in (Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE):
             return
+        if code != ERROR_REFERENCE_LIMIT:
+            self.fault_detail = ""
         self.error_code = code
         self.error_register = ERROR_REGISTER_GENERIC | (ERROR_REGISTER_COMMUNICATION if code == ERROR_COMMUNICATION else 0)
         self.state = Cia402State.FAULT_REACTION_ACTIVE
