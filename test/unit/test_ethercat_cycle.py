@@ -299,3 +299,41 @@ def _with_dc(rig, offset_ns):
     inputs = rig.drives.inputs(rig.now)
     inputs.dc_time = int(rig.now * 1e9) + offset_ns
     return inputs
+
+
+def test_a_reply_that_echoes_another_requests_outputs_is_a_lost_frame_not_inputs_from_the_past():
+    rig = Rig()
+    rig.enable()
+    lost, cycle = rig.cycle.state.lost_frames, rig.cycle.state.cycle
+    inputs = rig.drives.inputs(rig.now + T)
+    inputs.outputs_echoed = False   # the master found other output bytes than it sent in the reply
+    rig.now += T
+    result = rig.cycle.step(inputs)
+    assert rig.cycle.state.lost_frames == lost + 1 and rig.cycle.state.aliased_replies == 1
+    assert rig.cycle.state.cycle == cycle and not result.publish and result.outputs is None
+    rig.now += T
+    assert rig.cycle.step(rig.drives.inputs(rig.now)).publish and rig.cycle.state.cycle == cycle + 1
+
+
+class _Slave:
+    """pysoem slave stand-in: ``output`` is its bytes in the process image (the IOmap)."""
+
+    def __init__(self, output):
+        self.output = output
+
+
+def test_the_master_puts_back_the_outputs_an_aliased_reply_wrote_into_the_process_image():
+    """SOEM copies a whole LRW reply into the IOmap, outputs included: after the reply of an older request
+    the image holds that request's targets. The master writes back what it sent, so a cycle that resends
+    the image unchanged never sends an old target (a step back and forth: 0x8612 at the drive)."""
+    from types import SimpleNamespace
+
+    from industrial_motion.ethercat.master import EthercatMaster
+
+    sent = [bytes([1, 2, 3, 4]), bytes([5, 6, 7, 8])]
+    master = SimpleNamespace(_sent_outputs=list(sent))
+    bus = SimpleNamespace(slaves=[_Slave(sent[0]), _Slave(sent[1])])
+    assert EthercatMaster._restore_outputs(master, bus) is True
+    bus.slaves[1].output = bytes([9, 9, 9, 9])   # the echo of an older request
+    assert EthercatMaster._restore_outputs(master, bus) is False
+    assert [s.output for s in bus.slaves] == sent

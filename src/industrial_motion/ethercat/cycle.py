@@ -82,6 +82,10 @@ class CycleInputs:
         Sent by other threads since the last step, oldest first.
     dc_time : int or None
         ns, the reference clock's system time the reply carries (ESC 0x0910); None without DC.
+    outputs_echoed : bool
+        The output bytes the reply carries back are those this cycle sent. An LRW reply echoes the
+        request's outputs; one that echoes others answered another request (SOEM matches replies by
+        frame index alone): its inputs are from the past, the frame counts as lost.
     """
 
     now: float
@@ -93,6 +97,7 @@ class CycleInputs:
     mode_display: Sequence[Optional[int]] = ()
     commands: Tuple[CycleCommand, ...] = ()
     dc_time: Optional[int] = None
+    outputs_echoed: bool = True
 
 
 @dataclass(slots=True)
@@ -129,6 +134,7 @@ class CycleState:
     mode: CycleMode = CycleMode.SAFEOP
     cycle: int = 0
     lost_frames: int = 0
+    aliased_replies: int = 0        # replies that echoed another request's outputs (counted in lost_frames too)
     bad_streak: int = 0             # consecutive cycles without valid process data
     last_valid: float = 0.0         # s, monotonic time of the last valid process data
     watched: bool = False           # bus health watched (ENABLING / RUNNING, no fault)
@@ -276,6 +282,9 @@ class Cycle:
             valid = inputs.wkc >= self.expected_wkc - 2 * n
         else:
             valid = inputs.wkc == self.expected_wkc
+        if valid and not inputs.outputs_echoed:
+            valid = False  # the reply of another request under a reused frame index: inputs from the past
+            s.aliased_replies += 1
         if valid and inputs.dc_time is not None and not self.reply_age.fresh(inputs.dc_time, int(now * 1e9)):
             valid = False  # a late reply under a reused frame index: inputs from the past
         watched = mode in (CycleMode.RUNNING, CycleMode.ENABLING) and s.fault is None

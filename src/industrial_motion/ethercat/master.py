@@ -221,6 +221,12 @@ class EthercatMaster(HardwareInterface):
         return self._cycle_logic.reply_age.late
 
     @property
+    def aliased_replies(self) -> int:
+        """Process-data replies that echoed the outputs of another request (a reused frame index; see
+        :meth:`_restore_outputs`): not used, counted in lost_frames too."""
+        return self._cycle_logic.state.aliased_replies
+
+    @property
     def operational(self) -> bool:
         """True while the cycle plays the setpoint buffer (all drives OPERATION_ENABLED, no fault)."""
         return self._cycle_logic.state.mode is CycleMode.RUNNING
@@ -281,6 +287,7 @@ class EthercatMaster(HardwareInterface):
                              io.mode_display) for slave, io in zip(bus.slaves, self._io)]
         self._output_plan = [(slave, io.rx_struct.pack, io.outputs, io.cw, io.target, io.velocity_offset)
                              for slave, io in zip(bus.slaves, self._io)]
+        self._sent_outputs = [bytes(slave.output) for slave in bus.slaves]
         if cfg.poll_receive:  # for the cycle; configuration above kept SOEM's blocking receive
             self._receive_polling = make_packet_sockets_nonblocking(soem_sockets)
         # Inputs of SAFE-OP are valid: start cycling with disabled outputs (controlword 0). No
@@ -422,8 +429,9 @@ class EthercatMaster(HardwareInterface):
         """Commands, the cycle's step on the decoded inputs, then its faults and outputs."""
         logic = self._cycle_logic
         commands, applied = self._drain_commands()
+        echoed = self._restore_outputs(bus)
         try:
-            result = logic.step(self._decode_inputs(wkc, received_ns, commands, bus))
+            result = logic.step(self._decode_inputs(wkc, received_ns, commands, bus, echoed))
         except Exception as exc:  # the cyclic path never throws: hold and report
             if CycleCommand.RESET in commands:
                 self._health.clear()
@@ -457,7 +465,23 @@ class EthercatMaster(HardwareInterface):
                 break
         return tuple(c for c, _ in items), [e for _, e in items]
 
-    def _decode_inputs(self, wkc, received_ns, commands, bus) -> CycleInputs:
+    def _restore_outputs(self, bus) -> bool:
+        """True when the output bytes in the process image are still the ones this cycle sent; else they
+        are written back, and the reply answered another request.
+
+        SOEM copies a whole LRW reply into the IOmap, its echo of the outputs included, and matches a reply
+        to its request by the frame index alone: the late reply of an older request under a reused index
+        leaves that request's outputs in the IOmap. A cycle that then resends the IOmap unchanged (no valid
+        process data) would send an old target: a step back, then forward again, that a drive refuses as
+        a reference limit (0x8612)."""
+        echoed = True
+        for k, slave in enumerate(bus.slaves):
+            if slave.output != self._sent_outputs[k]:
+                slave.output = self._sent_outputs[k]
+                echoed = False
+        return echoed
+
+    def _decode_inputs(self, wkc, received_ns, commands, bus, echoed=True) -> CycleInputs:
         statuswords, raw, velocity, errors, modes = [], [], [], [], []
         for slave, unpack, sw, pos, vel, err, mode in self._input_plan:
             values = unpack(slave.input)
@@ -468,7 +492,7 @@ class EthercatMaster(HardwareInterface):
             errors.append(None if err is None else values[err])
             modes.append(None if mode is None else values[mode])
         return CycleInputs(received_ns * 1e-9, wkc, statuswords, raw, velocity if self._velocity_mapped else None,
-                           errors, modes, commands, bus.dc_time if self.config.dc_enabled else None)
+                           errors, modes, commands, bus.dc_time if self.config.dc_enabled else None, echoed)
 
     def _stage_outputs(self, outputs):
         wire = wrap_int32(outputs.target_counts).tolist()
@@ -482,7 +506,8 @@ class EthercatMaster(HardwareInterface):
                     feedforward = np.clip(np.rint(self._scaling.velocity_to_counts(outputs.velocity)),
                                           -(1 << 31), (1 << 31) - 1).astype(np.int64).tolist()
                 out[velocity_offset] = feedforward[k]
-            slave.output = pack(*out)
+            self._sent_outputs[k] = wire_bytes = pack(*out)
+            slave.output = wire_bytes
 
     def _publish_state(self, cycle):
         cs = self._cycle_logic.state

@@ -1,8 +1,8 @@
 """Snapshots of a finished run: one image per motion, rendered after the run while nothing moves.
 
-Each image shows the robot where the motion ended (the last measured joint_states; the start for a
+Each image shows the robot where the motion ended (the last measured positions; the start for a
 motion that never ran), translucent poses along the plan, the planned TCP path (blue), the executed
-TCP path (orange dashes over the blue, FK of the measured joint_states: both show where they
+TCP path (orange dashes over the blue, FK of the measured positions: both show where they
 coincide, see :func:`industrial_motion.viz.snapshot.dashes`), start and goal markers, the scene, a caption
 (number, motion, type, result) and a legend. A failed motion gets a red caption and a red frame.
 
@@ -106,7 +106,7 @@ def annotate(image, info: SnapshotInfo, has_executed, has_supports):
               fill=PASS_RGB if info.succeeded else FAIL_RGB, font=_font(16))
     entries = [("planned TCP path", PLANNED_PATH_COLOR), ("start", (0.15, 0.65, 0.25, 1)), ("goal", (0.85, 0.2, 0.1, 1))]
     if has_executed:
-        entries.insert(1, ("executed TCP path (joint_states), dashed", EXECUTED_PATH_COLOR))
+        entries.insert(1, ("executed TCP path (measured), dashed", EXECUTED_PATH_COLOR))
     if has_supports:
         entries.append(("support post (drawing only)", SUPPORT_COLOR))
     font = _font(12)

@@ -171,7 +171,7 @@ def joint_tracking_figure(motions, joint_names=None, tolerance=None, title="Join
         for k, (m, off) in enumerate(zip(motions, offsets)):
             ax.plot(off + m.t_set, m.q_set[:, i] * RAD_TO_DEG, color=SET_COLOR, lw=1.8, label="set" if k == 0 else None)
             ax.plot(off + m.t, m.q_actual[:, i] * RAD_TO_DEG, color=ACTUAL_COLOR, lw=1.1, ls="--",
-                    label="actual (joint_states)" if k == 0 else None)
+                    label="actual (measured)" if k == 0 else None)
         _motion_axis(ax, motions, offsets, gap, label=i < cols)
         ax.set_title(labels[i], fontsize=10, pad=26)
         ax.set_ylabel("angle [deg]")
@@ -232,7 +232,7 @@ def _draw_tcp_positions(ax, motions, ideal):
         s, a = m.p_set * M_TO_MM, m.p_actual * M_TO_MM
         ax.plot(s[:, 0], s[:, 1], s[:, 2], color=SET_COLOR, lw=1.4, label="set (FK of the setpoints)" if k == 0 else None)
         ax.plot(a[:, 0], a[:, 1], a[:, 2], color=ACTUAL_COLOR, lw=1.0, ls="--",
-                label="actual (FK of joint_states)" if k == 0 else None)
+                label="actual (FK of the measured positions)" if k == 0 else None)
     everything = np.concatenate([m.p_set for m in motions] + [m.p_actual for m in motions] +
                                 [p for _, p in ideal]) * M_TO_MM
     lo, hi = everything.min(axis=0), everything.max(axis=0)
