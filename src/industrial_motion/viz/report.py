@@ -521,8 +521,10 @@ def _cycle_rows(c: CycleReport):
         return "n/a" if not np.isfinite(x) else f"{x * 1e6:.2f} µs"
 
     return [("hardware", c.hardware), ("nominal period", f"{c.period * 1e6:.0f} µs"),
-            ("bus cycles (hardware/status)", str(c.cycles)),
-            ("measured cycle periods (hardware/cycle_periods)", str(c.measured_periods)),
+            ("bus cycles counted (hardware/status: cycles with valid process data, the clock of execution)",
+             str(c.cycles)),
+            ("measured cycle periods (hardware/cycle_periods: every exchange the loop ran, a lost frame's too)",
+             str(c.measured_periods)),
             ("periods not recorded (gaps)", str(c.missing_periods)),
             ("period mean", us(c.period_mean)), ("period p50", us(c.period_p50)), ("period p99", us(c.period_p99)),
             ("period p99.9", us(c.period_p999)), ("period max", us(c.period_max)),
