@@ -375,9 +375,11 @@ def test_injected_fault_is_detected_others_hold_reset_recovers_and_new_motion_ru
     # a new motion executes
     delta2 = np.full(N, -0.1)
     first2, positions2 = rig.move(delta2, duration=0.5, trajectory_id=8)
-    wait_for(lambda: master.read().cycle > first2 + len(positions2) + 300, 3.0)
+    # every row played: the drives' own target is the last row (a late start or lost frames only delay it)
+    assert wait_for(lambda: np.allclose(rig.drives()[1], positions2[-1], atol=1e-6) or master.fault, 30.0), (
+        f"the new motion did not reach its last row: drives' target {rig.drives()[1]}")
     assert not master.status().fault, master.status().fault_message
-    final, _, _ = rig.drives()
+    _, final = wait_at_rest(rig, range(N), timeout=30.0)
     np.testing.assert_allclose(final, positions2[-1], atol=FINAL_TOLERANCE)
 
 
