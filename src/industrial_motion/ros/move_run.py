@@ -125,13 +125,9 @@ class MoveRunner:
             print(f"move: {PLANNER_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
             return 1
         res = plan(plan_request(args))
-        name = PLAN_NAMES.get(res.error_code, "?")
-        if res.error_code in USAGE_CODES:
-            sys.stderr.write(f"move: error: {name} ({res.error_code}): {res.error_message}\n")
-            return 2
-        if res.error_code != MoveItErrorCode.SUCCESS:
-            print(f"plan: {name} ({res.error_code}): {res.error_message}")
-            return 1
+        status = plan_failure_status(res)
+        if status is not None:
+            return status
         print(f"plan: SUCCESS, {res.trajectory_points} points, duration {res.trajectory_duration:.3f} s, "
               f"path {res.path_length * 1e3:.1f} mm, peak TCP speed {res.max_tcp_speed:.3f} m/s, "
               f"planning time {res.planning_time * 1e3:.1f} ms ({res.error_message})")
@@ -210,13 +206,9 @@ class MoveRunner:
             return 1
         res = rospy.ServiceProxy(SEQUENCE_SERVICE, PlanSequence)(
             sequence_request(items, model.joint_names, model.base_link))
-        name = PLAN_NAMES.get(res.error_code, "?")
-        if res.error_code in USAGE_CODES:
-            sys.stderr.write(f"move: error: {name} ({res.error_code}): {res.error_message}\n")
-            return 2
-        if res.error_code != MoveItErrorCode.SUCCESS:
-            print(f"plan: {name} ({res.error_code}): {res.error_message}")
-            return 1
+        status = plan_failure_status(res)
+        if status is not None:
+            return status
         print_sequence_plan(res, len(items))
         if args.plan_only:
             return 0
@@ -255,6 +247,19 @@ def _measured_positions(joint_names):
     except rospy.ROSException:
         return None
     return np.asarray(ordered_positions(msg, list(joint_names))[0], dtype=float)
+
+
+def plan_failure_status(res):
+    """None when a PlanMotion / PlanSequence answer succeeded; else its exit status after one line: 2 (on
+    stderr) for a request the planner refuses as malformed (USAGE_CODES), 1 for a plan that failed."""
+    if res.error_code == MoveItErrorCode.SUCCESS:
+        return None
+    name = PLAN_NAMES.get(res.error_code, "?")
+    if res.error_code in USAGE_CODES:
+        sys.stderr.write(f"move: error: {name} ({res.error_code}): {res.error_message}\n")
+        return 2
+    print(f"plan: {name} ({res.error_code}): {res.error_message}")
+    return 1
 
 
 def print_sequence_plan(res, n_items):
