@@ -132,3 +132,13 @@ def test_error_mapping_uses_the_codes_the_exceptions_carry():
     assert code == MoveItErrorCode.NO_IK_SOLUTION and "waypoint 3" in text
     result = trajectory_result(TrajectoryRejected("joint_names[0] 'x'", FollowJointTrajectoryErrorCode.INVALID_JOINTS))
     assert result.error_code == FollowJointTrajectoryErrorCode.INVALID_JOINTS and "'x'" in result.error_string
+
+
+def test_status_positions_are_reordered_to_the_joint_names_and_absent_when_not_reported():
+    from industrial_motion.ros.conversions import status_positions
+
+    msg = status_to_msg(HardwareStatusData(stamp=1.0, hardware="ethercat", cycle=7, joint_names=("b", "a"),
+                                           position=(2.0, 1.0)))
+    np.testing.assert_array_equal(status_positions(msg, ["a", "b"]), [1.0, 2.0])
+    assert status_positions(msg, ["a", "c"]) is None                       # a joint it does not report
+    assert status_positions(status_to_msg(HardwareStatusData(joint_names=("a",))), ["a"]) is None  # no positions

@@ -210,3 +210,12 @@ def ordered_positions(msg, joint_names, field="joint_states"):
     q = np.asarray(msg.position, dtype=float)[idx]
     qd = np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity) else np.zeros(len(idx))
     return q, qd
+
+
+def status_positions(status, joint_names):
+    """(n,) positions of ``joint_names`` that a msg/HardwareStatus reports measured in its ``cycle`` (rad), or
+    None when it carries none (``position`` empty: hardware that does not report them) or lacks a joint."""
+    names = list(status.joint_names)
+    if not len(status.position) or len(status.position) != len(names) or any(n not in names for n in joint_names):
+        return None
+    return np.asarray(status.position, dtype=float)[[names.index(n) for n in joint_names]]

@@ -37,7 +37,8 @@ from industrial_motion.errors import FollowJointTrajectoryErrorCode as Code
 from industrial_motion.errors import InvalidInput, TrajectoryRejected
 from industrial_motion.msg import (FollowJointTrajectoryAction, FollowJointTrajectoryFeedback, HardwareStatus,
                                    JointTrajectoryControllerState, SetpointChunk)
-from industrial_motion.ros.conversions import chunk_to_msg, goal_from_msg, ordered_positions, point_msg
+from industrial_motion.ros.conversions import (chunk_to_msg, goal_from_msg, ordered_positions, point_msg,
+                                               status_positions)
 from industrial_motion.ros.error_codes import outcome_result, trajectory_result
 from industrial_motion.ros.goal_answers import GoalAnswers
 
@@ -267,6 +268,15 @@ class TrajectoryServer:
     def _supervise(self):
         js, status = self._joint_state, self._status
         q, qd = ordered_positions(js, self.joint_names)
+        # One time base: hardware/status reports the positions measured in its cycle, so the tolerances are
+        # checked against the trajectory at that very cycle. A joint_states stamp has no cycle: mapping it
+        # through the last status at the nominal period runs ahead while the bus holds its cycle counter (a
+        # stall, lost frames) and put the set tens of ms ahead of the robot (a false path-tolerance abort).
+        measured = status_positions(status, self.joint_names)
+        if measured is not None:
+            q, measured_cycle = measured, int(status.cycle)
+        else:
+            measured_cycle = self.clock.cycle_at(js.header.stamp.to_sec())
         with self._lock:
             new_underrun = status.underrun and status.underrun_count != self._handled_underruns
             if new_underrun or (status.fault and not self._fault_handled):
@@ -289,8 +299,7 @@ class TrajectoryServer:
                     # measured position from now on, not the one read while the drives still stopped
                     self.executor.reset(self.clock.now(), q)
                 self._fault_handled = False
-            js_cycle = self.clock.cycle_at(js.header.stamp.to_sec())
-            state = self.executor.update(js_cycle, q, qd)
+            state = self.executor.update(measured_cycle, q, qd)
             self._send_rows()
             self._report_outcomes()
         now = rospy.get_time()
