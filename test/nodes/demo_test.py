@@ -120,7 +120,8 @@ class DemoEndToEnd(unittest.TestCase):
             md = f.read()
         for m in motions:
             self.assertIn(m["name"], md)
-        self.assertIn(f"| measured cycle periods (hardware/cycle_periods) | {cycles['measured_periods']} |", md)
+        self.assertIn(f"| measured cycle periods (hardware/cycle_periods: every exchange the loop ran, a lost frame's too) | "
+                      f"{cycles['measured_periods']} |", md)
 
 
 if __name__ == "__main__":

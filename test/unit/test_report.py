@@ -13,7 +13,8 @@ from industrial_motion.errors import InvalidInput
 from industrial_motion.model.kinematics import fk_batch
 from industrial_motion.model.robot import load_robot, robot_paths
 from industrial_motion.viz.report import (IdealGeometry, MotionRecord, cycle_report, load_motion_record,
-                                          motion_metrics, save_motion_record, write_report)
+                                          motion_metrics, save_motion_record)
+from industrial_motion.viz.report_document import write_report
 
 PNG_1x1 = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==")
 
@@ -153,7 +154,7 @@ def test_report_documents_hold_the_numbers_and_embed_the_images(model, tmp_path)
     assert f"{m.planned_deviation_max * 1e6:.3f}" in md
     assert f"{1e-4 * 180 / np.pi * 1e3:.2f}" in md                   # following error in mdeg
     assert "](../fig.png)" in md
-    assert "| measured cycle periods (hardware/cycle_periods) | 1000 |" in md
+    assert "| measured cycle periods (hardware/cycle_periods: every exchange the loop ran, a lost frame's too) | 1000 |" in md
     assert "| period max | 3100.00 µs |" in md and "| deadline misses (period > 2 × nominal) | 1 |" in md
     html = open(html_path).read()
     data = re.findall(r"src='data:image/png;base64,([^']+)'", html)
@@ -228,7 +229,8 @@ def _quiet_cycles(**counters):
 
 
 def test_a_ptp_is_judged_by_its_following_error_and_shows_its_tcp_tracking_error_as_not_judged(model, tmp_path):
-    from industrial_motion.viz.report import NOT_JUDGED_MARK, TCP_TRACKING, Tolerances, motion_summary
+    from industrial_motion.viz.report import TCP_TRACKING, Tolerances
+    from industrial_motion.viz.report_document import NOT_JUDGED_MARK, motion_summary
 
     ptp, lin = _lagging_motion(model, "PTP"), _lagging_motion(model, "LIN")
     tol = Tolerances()
@@ -285,7 +287,8 @@ def test_every_number_shown_next_to_a_pass_is_within_its_stated_bound(model, tmp
 
 
 def test_the_bus_survives_host_stalls_and_fails_on_a_fault_an_underrun_or_a_gap_over_the_bus_timeout(model, tmp_path):
-    from industrial_motion.viz.report import Tolerances, cycle_summary, tolerances_for
+    from industrial_motion.viz.report import Tolerances, tolerances_for
+    from industrial_motion.viz.report_document import cycle_summary
 
     tol = tolerances_for(model, None, {"bus_timeout": 0.2})
     assert tol.bus_timeout == 0.2 and Tolerances().bus_timeout == 0.2     # config/ethercat.yaml's default

@@ -41,26 +41,19 @@ import math
 import struct
 
 from . import coe
-from .coe import RO, RW, OdEntry, ObjectDictionary, SdoAbort, SdoAbortCode, SdoServer
+from .coe import RO, ObjectDictionary, SdoAbort, SdoAbortCode, SdoServer
+from .drive_objects import add_communication_objects, add_drive_profile_objects
 from .esc import EscApplication
 from .registers import (EC_STATE_INIT, EC_STATE_OPERATIONAL, EC_STATE_PRE_OP, EC_STATE_SAFE_OP, AlStatusCode,
                         SM_CONTROL_DIRECTION_MASK, SM_CONTROL_MODE_MASK, SM_DIRECTION_READ, SM_DIRECTION_WRITE,
                         SM_MODE_BUFFERED, SM_MODE_MAILBOX)
 from .description import DEFAULT_RXPDO, DEFAULT_TXPDO
-from .sii import SM_TYPE_INPUTS, SM_TYPE_MAILBOX_IN, SM_TYPE_MAILBOX_OUT, SM_TYPE_OUTPUTS
-from .objects import (ABORT_CONNECTION_OPTION, CONTROLWORD, CW_FAULT_RESET, Cia402State, ControlCommand, DEVICE_NAME,
-                      DEVICE_TYPE, DEVICE_TYPE_SERVO, ERROR_CODE, ERROR_COMMUNICATION, ERROR_FOLLOWING,
-                      ERROR_REFERENCE_LIMIT, ERROR_REGISTER, ERROR_REGISTER_COMMUNICATION, ERROR_REGISTER_GENERIC,
-                      FOLLOWING_ERROR_ACTUAL, FOLLOWING_ERROR_TIMEOUT, FOLLOWING_ERROR_WINDOW, GEAR_RATIO,
-                      HARDWARE_VERSION, IDENTITY, INTERPOLATION_TIME_PERIOD, MAX_ACCELERATION, MAX_PDO_BYTES,
-                      MAX_PDO_ENTRIES, MAX_PROFILE_VELOCITY, MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY, MODE_CSP,
-                      MODE_NONE, OBJECT_NAMES, POSITION_ACTUAL_VALUE, POSITION_ENCODER_RESOLUTION, PdoMapping,
-                      QUICK_STOP_DECELERATION, QUICK_STOP_OPTION, RXPDO_ASSIGN, RXPDO_MAPPING, SCRATCH_BUFFER,
-                      SERVO_MODEL_DESCRIPTION, SM2_OUTPUTS_START, SM3_INPUTS_START, SM_COMM_TYPE, SM_OUTPUT_PARAMETER,
-                      SOFTWARE_VERSION, STATUSWORD, STATUSWORD_PATTERN, SUPPORTED_DRIVE_MODES, SUPPORTED_MODES_CSP,
-                      SW_DRIVE_FOLLOWS_COMMAND, SW_FOLLOWING_ERROR, SW_REMOTE, SW_VOLTAGE_ENABLED, SYNC_MODE_DC_SYNC0,
-                      SYNC_MODE_FREE_RUN, SYNC_MODE_SM2, TARGET_POSITION, TXPDO_ASSIGN, TXPDO_MAPPING,
-                      VELOCITY_ACTUAL_VALUE)
+from .objects import (CONTROLWORD, CW_FAULT_RESET, Cia402State, ControlCommand, ERROR_COMMUNICATION, ERROR_FOLLOWING,
+                      ERROR_REFERENCE_LIMIT, ERROR_REGISTER_COMMUNICATION, ERROR_REGISTER_GENERIC, IDENTITY,
+                      MAX_PDO_BYTES, MODES_OF_OPERATION, MODE_CSP, MODE_NONE, OBJECT_NAMES, PdoMapping, RXPDO_MAPPING,
+                      SM2_OUTPUTS_START, SM3_INPUTS_START, STATUSWORD_PATTERN, SW_DRIVE_FOLLOWS_COMMAND,
+                      SW_FOLLOWING_ERROR, SW_REMOTE, SW_VOLTAGE_ENABLED, SYNC_MODE_DC_SYNC0, SYNC_MODE_FREE_RUN,
+                      SYNC_MODE_SM2, TARGET_POSITION, TXPDO_MAPPING)
 
 TARGET_STEP_TOLERANCE = 1.5  # allowed target increment per period, in units of v_max * period
 MAX_CATCH_UP_STEPS = 50  # control cycles run at most per service call outside OP (after a stall)
@@ -135,101 +128,8 @@ class VirtualDrive(EscApplication):
 
     # ------------------------------------------------------------------ object dictionary
     def _build_od(self):
-        od = self.od
-        d = self.desc
-        od.add(DEVICE_TYPE, {0: OdEntry("Device type", coe.UNSIGNED32, RO, DEVICE_TYPE_SERVO)})
-        od.add(ERROR_REGISTER, {0: OdEntry("Error register", coe.UNSIGNED8, RO, get=lambda: self.error_register)})
-        od.add(DEVICE_NAME, {0: OdEntry("Manufacturer device name", coe.VISIBLE_STRING, RO, d.name.encode())})
-        od.add(HARDWARE_VERSION, {0: OdEntry("Manufacturer hardware version", coe.VISIBLE_STRING, RO, b"vESC-1")})
-        od.add(SOFTWARE_VERSION, {0: OdEntry("Manufacturer software version", coe.VISIBLE_STRING, RO, b"1.0.0")})
-        od.add(IDENTITY, {
-            0: OdEntry("Number of entries", coe.UNSIGNED8, RO, 4),
-            1: OdEntry("Vendor ID", coe.UNSIGNED32, RO, d.vendor_id),
-            2: OdEntry("Product code", coe.UNSIGNED32, RO, d.product_code),
-            3: OdEntry("Revision", coe.UNSIGNED32, RO, d.revision),
-            4: OdEntry("Serial number", coe.UNSIGNED32, RO, d.serial)})
-        preop = (EC_STATE_PRE_OP,)
-        for index, mapping, output in ((RXPDO_MAPPING, self.rx_map, True), (TXPDO_MAPPING, self.tx_map, False)):
-            entries = {0: OdEntry("Number of mapped objects", coe.UNSIGNED8, RW, writable_states=preop,
-                                  get=self._map_count_getter(mapping),
-                                  set=self._map_count_setter(mapping, output), maximum=MAX_PDO_ENTRIES)}
-            for sub in range(1, MAX_PDO_ENTRIES + 1):
-                entries[sub] = OdEntry(f"Mapped object {sub}", coe.UNSIGNED32, RW, writable_states=preop,
-                                       get=self._map_entry_getter(mapping, sub),
-                                       set=self._map_entry_setter(mapping, sub, output))
-            od.add(index, entries)
-        od.add(SM_COMM_TYPE, {0: OdEntry("Number of SMs", coe.UNSIGNED8, RO, 4),
-                              1: OdEntry("SM0", coe.UNSIGNED8, RO, SM_TYPE_MAILBOX_OUT),
-                              2: OdEntry("SM1", coe.UNSIGNED8, RO, SM_TYPE_MAILBOX_IN),
-                              3: OdEntry("SM2", coe.UNSIGNED8, RO, SM_TYPE_OUTPUTS),
-                              4: OdEntry("SM3", coe.UNSIGNED8, RO, SM_TYPE_INPUTS)})
-        for index, mapping, pdo in ((RXPDO_ASSIGN, self.rx_map, RXPDO_MAPPING), (TXPDO_ASSIGN, self.tx_map, TXPDO_MAPPING)):
-            od.add(index, {
-                0: OdEntry("Number of assigned PDOs", coe.UNSIGNED8, RW, writable_states=preop, maximum=1,
-                           get=lambda m=mapping: m.assigned, set=lambda v, m=mapping: setattr(m, "assigned", v)),
-                1: OdEntry("PDO 1", coe.UNSIGNED16, RW, writable_states=preop,
-                           get=lambda m=mapping, p=pdo: p, check=self._assign_checker(mapping, pdo),
-                           set=lambda v: None)})
-        od.add(SM_OUTPUT_PARAMETER, {
-            0: OdEntry("Number of entries", coe.UNSIGNED8, RO, 2),
-            1: OdEntry("Synchronization type", coe.UNSIGNED16, RW, writable_states=preop,
-                       get=lambda: SYNC_MODE_DC_SYNC0 if self.esc is not None and self.esc.sync0_active
-                       else self.sync_mode, set=self._set_sync_mode),
-            2: OdEntry("Cycle time", coe.UNSIGNED32, RO, get=lambda: int(round(self.period * 1e9)))})
-        od.add(SERVO_MODEL_DESCRIPTION, {0: OdEntry("Servo model", coe.VISIBLE_STRING, RO, self._model_text())})
-        od.add(SCRATCH_BUFFER, {0: OdEntry("Scratch buffer", coe.OCTET_STRING, RW, bit_length=8 * 200,
-                                           get=lambda: self.scratch, set=lambda v: setattr(self, "scratch", v))})
-        od.add(ABORT_CONNECTION_OPTION, {0: OdEntry("Abort connection option code", coe.INTEGER16, RW,
-                                                    get=lambda: self.abort_option,
-                                                    set=lambda v: setattr(self, "abort_option", v), minimum=0, maximum=3)})
-        od.add(ERROR_CODE, {0: OdEntry("Error code", coe.UNSIGNED16, RO, pdo_mappable=True, get=lambda: self.error_code)})
-        od.add(CONTROLWORD, {0: OdEntry("Controlword", coe.UNSIGNED16, RW, pdo_mappable=True,
-                                        get=lambda: self.controlword, set=self.write_controlword)})
-        od.add(STATUSWORD, {0: OdEntry("Statusword", coe.UNSIGNED16, RO, pdo_mappable=True, get=self.statusword)})
-        od.add(QUICK_STOP_OPTION, {0: OdEntry("Quick stop option code", coe.INTEGER16, RW, minimum=0, maximum=2,
-                                              get=lambda: self.quick_stop_option,
-                                              set=lambda v: setattr(self, "quick_stop_option", v))})
-        od.add(MODES_OF_OPERATION, {0: OdEntry("Modes of operation", coe.INTEGER8, RW, pdo_mappable=True,
-                                               get=lambda: self.mode, set=self._set_mode_sdo)})
-        od.add(MODES_OF_OPERATION_DISPLAY, {0: OdEntry("Modes of operation display", coe.INTEGER8, RO,
-                                                       pdo_mappable=True, get=lambda: self.mode_display)})
-        od.add(POSITION_ACTUAL_VALUE, {0: OdEntry("Position actual value", coe.INTEGER32, RO, pdo_mappable=True,
-                                                  get=lambda: self.measured)})
-        od.add(FOLLOWING_ERROR_WINDOW, {0: OdEntry("Following error window", coe.UNSIGNED32, RW,
-                                                   get=lambda: self.fe_window, set=lambda v: setattr(self, "fe_window", v))})
-        od.add(FOLLOWING_ERROR_TIMEOUT, {0: OdEntry("Following error time out", coe.UNSIGNED16, RW,
-                                                    get=lambda: self.fe_timeout_ms,
-                                                    set=lambda v: setattr(self, "fe_timeout_ms", v))})
-        od.add(VELOCITY_ACTUAL_VALUE, {0: OdEntry("Velocity actual value", coe.INTEGER32, RO, pdo_mappable=True,
-                                                  get=lambda: int(round(self.v)))})
-        od.add(TARGET_POSITION, {0: OdEntry("Target position", coe.INTEGER32, RW, pdo_mappable=True,
-                                            get=lambda: self.target, set=self._set_target)})
-        od.add(MAX_PROFILE_VELOCITY, {0: OdEntry("Max profile velocity", coe.UNSIGNED32, RW, minimum=1,
-                                                 get=lambda: self.max_velocity,
-                                                 set=lambda v: setattr(self, "max_velocity", v))})
-        od.add(QUICK_STOP_DECELERATION, {0: OdEntry("Quick stop deceleration", coe.UNSIGNED32, RW, minimum=1,
-                                                    get=lambda: self.quick_stop_decel,
-                                                    set=lambda v: setattr(self, "quick_stop_decel", v))})
-        od.add(MAX_ACCELERATION, {0: OdEntry("Max acceleration", coe.UNSIGNED32, RW, minimum=1,
-                                             get=lambda: self.max_acceleration,
-                                             set=lambda v: setattr(self, "max_acceleration", v))})
-        p = d.servo
-        od.add(POSITION_ENCODER_RESOLUTION, {0: OdEntry("Number of entries", coe.UNSIGNED8, RO, 2),
-                                             1: OdEntry("Encoder increments", coe.UNSIGNED32, RO, p.counts_per_revolution),
-                                             2: OdEntry("Motor revolutions", coe.UNSIGNED32, RO, 1)})
-        gear_num, gear_den = _ratio(p.gear_ratio)
-        od.add(GEAR_RATIO, {0: OdEntry("Number of entries", coe.UNSIGNED8, RO, 2),
-                            1: OdEntry("Motor revolutions", coe.UNSIGNED32, RO, gear_num),
-                            2: OdEntry("Shaft revolutions", coe.UNSIGNED32, RO, gear_den)})
-        od.add(INTERPOLATION_TIME_PERIOD, {
-            0: OdEntry("Highest sub-index supported", coe.UNSIGNED8, RO, 2),
-            1: OdEntry("Interpolation time period value", coe.UNSIGNED8, RW, writable_states=preop, minimum=1,
-                       get=lambda: self.interp_value, set=lambda v: setattr(self, "interp_value", v)),
-            2: OdEntry("Interpolation time index", coe.INTEGER8, RW, writable_states=preop, minimum=-6, maximum=-1,
-                       get=lambda: self.interp_index, set=lambda v: setattr(self, "interp_index", v))})
-        od.add(FOLLOWING_ERROR_ACTUAL, {0: OdEntry("Following error actual value", coe.INTEGER32, RO,
-                                                   pdo_mappable=True, get=lambda: self.following_error)})
-        od.add(SUPPORTED_DRIVE_MODES, {0: OdEntry("Supported drive modes", coe.UNSIGNED32, RO, SUPPORTED_MODES_CSP)})
+        add_communication_objects(self, self.od)
+        add_drive_profile_objects(self, self.od)
 
     def _model_text(self):
         p = self.desc.servo
@@ -592,15 +492,6 @@ class VirtualDrive(EscApplication):
                 self.fe_exceeded_s = 0.0
         else:
             self.following_error = 0
-
-
-def _ratio(value):
-    """(numerator, denominator) integers for a gear ratio float."""
-    for den in (1, 10, 100, 1000, 10000):
-        num = value * den
-        if abs(num - round(num)) < 1e-9:
-            return int(round(num)), den
-    return int(round(value * 10000)), 10000
 
 
 __all__ = ["VirtualDrive"]
