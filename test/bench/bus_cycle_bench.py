@@ -120,7 +120,8 @@ def main():
         st = master.status()
         fault = master.call("fault")
         realtime = master.call("realtime")
-        late, aliased = master.call("late_replies"), master.call("aliased_replies")
+        late, aliased, drained = (master.call("late_replies"), master.call("aliased_replies"),
+                                  master.call("drained_frames"))
         emulator = bus.stats()
         drive_errors = [s.error_code for s in bus.snapshot() if s.error_code]
         stop_event.set()
@@ -141,6 +142,7 @@ def main():
             ("longest gap without valid data", f"{st.longest_gap * 1e3:9.1f} ms (fault above {config.bus_timeout * 1e3:.0f} ms)"),
             ("lost frames (WKC / no frame / not used)", f"{t.lost_frames:9d}"),
             ("  of which replies not used: late / echo", f"{late:9d} / {aliased}  (DC time lags / other outputs echoed)"),
+            ("late replies dropped from the socket", f"{drained:9d}  (after a reply from the past)"),
             ("deadline misses (> 0.5 ms late)", f"{t.deadline_misses:9d}"),
             ("frame round trip p50 / p99 / max", f"{np.percentile(rtt, 50) * 1e6:.0f} / {np.percentile(rtt, 99) * 1e6:.0f} / "
                                                  f"{rtt.max() * 1e6:.0f} us"),

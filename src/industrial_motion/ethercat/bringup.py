@@ -256,6 +256,46 @@ def _open_fds():
     return out
 
 
+def packet_sockets(fds):
+    """Socket objects on duplicates of the AF_PACKET socket(s) among ``fds`` (SOEM's raw socket), for
+    :func:`drain_packet_sockets`; the caller closes them."""
+    import socket
+
+    out = []
+    for fd, _link in fds:
+        try:
+            probe = socket.socket(fileno=os.dup(fd))
+        except OSError:
+            continue  # not a socket
+        if probe.family == socket.AF_PACKET:
+            out.append(probe)
+        else:
+            probe.close()
+    return out
+
+
+def drain_packet_sockets(sockets) -> int:
+    """Read and drop every frame waiting in ``sockets`` (non-blocking); returns how many.
+
+    SOEM matches a reply to its request by the frame index alone and reads its socket only until the
+    pending index comes: when a burst of late replies (a host stall of the virtual drives, then 16 or more
+    answers at once) sits in the socket, each cycle takes the reply of the request 16 indices before and
+    leaves the rest, and the lag persists. Dropping the queue ends it: the next request's reply is fresh."""
+    import socket
+
+    dropped = 0
+    for sock in sockets:
+        while True:
+            try:
+                sock.recv(2048, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break  # the socket went away (shutdown): nothing left to drain
+            dropped += 1
+    return dropped
+
+
 def make_packet_sockets_nonblocking(fds) -> bool:
     """Set O_NONBLOCK on the AF_PACKET socket(s) among ``fds`` (the raw socket SOEM just opened).
 

@@ -34,7 +34,8 @@ import numpy as np
 from industrial_motion.errors import InvalidInput
 from industrial_motion.ethercat import cia402
 from industrial_motion.ethercat.bringup import (BringUpError, DriveIo, close_bus, configure_to_safeop,
-                                                make_packet_sockets_nonblocking, open_bus, request_op)
+                                                drain_packet_sockets, make_packet_sockets_nonblocking, open_bus,
+                                                packet_sockets, request_op)
 from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig
 from industrial_motion.ethercat.counts import wrap_int32
@@ -120,6 +121,8 @@ class EthercatMaster(HardwareInterface):
         self._faults = collections.deque(maxlen=FAULT_HISTORY)  # every fault the cycle raised, oldest first
         self._realtime = "not started"
         self._receive_polling = False
+        self._drain_sockets = []
+        self.drained_frames = 0     # late replies dropped from SOEM's socket after a reply from the past
         self.cycle_thread_native_id = None      # Linux TID of the cycle thread (CPU accounting)
         self._status_timing = None
         self._status_timing_time = 0.0
@@ -290,6 +293,7 @@ class EthercatMaster(HardwareInterface):
         self._sent_outputs = [bytes(slave.output) for slave in bus.slaves]
         if cfg.poll_receive:  # for the cycle; configuration above kept SOEM's blocking receive
             self._receive_polling = make_packet_sockets_nonblocking(soem_sockets)
+        self._drain_sockets = packet_sockets(soem_sockets)
         # Inputs of SAFE-OP are valid: start cycling with disabled outputs (controlword 0). No
         # cycle thread runs yet: its state is set here directly.
         logic.state.mode = CycleMode.SAFEOP
@@ -373,6 +377,9 @@ class EthercatMaster(HardwareInterface):
         bus, self._bus = self._bus, None
         if bus is not None:
             close_bus(bus)
+        for sock in self._drain_sockets:
+            sock.close()
+        self._drain_sockets = []
 
     # ================================================================ cycle thread
     def _send(self, command: CycleCommand) -> threading.Event:
@@ -430,12 +437,17 @@ class EthercatMaster(HardwareInterface):
         logic = self._cycle_logic
         commands, applied = self._drain_commands()
         echoed = self._restore_outputs(bus)
+        late_before = logic.reply_age.late
         try:
             result = logic.step(self._decode_inputs(wkc, received_ns, commands, bus, echoed))
         except Exception as exc:  # the cyclic path never throws: hold and report
             if CycleCommand.RESET in commands:
                 self._health.clear()
             result = logic.internal_fault(exc)
+        if not echoed or logic.reply_age.late != late_before:
+            # a reply from the past: late replies queue in the socket; drop them, or every later cycle
+            # takes the one its index matches, a whole round of indices old (drain_packet_sockets)
+            self.drained_frames += drain_packet_sockets(self._drain_sockets)
         if result.fault_cleared:
             self._health.clear()
         for fault in result.faults:
