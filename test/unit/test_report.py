@@ -303,15 +303,20 @@ def test_the_bus_survives_host_stalls_and_fails_on_a_fault_an_underrun_or_a_gap_
     md = open(write_report(str(tmp_path / "stall"), [], stalled, tolerances=tol)[0]).read()
     assert "## Bus cycle: PASS" in md and "| deadline misses (period > 2 × nominal) | 3 |" in md
     assert "| lost frames | 7 |" in md and "counted, not judged" in md
-    assert "| bus: longest cycle period (bus_timeout of config/ethercat.yaml" in md and "| 200 ms |" in md
+    assert "| bus: longest cycle period and longest gap without valid process data" in md and "| 200 ms |" in md
     # a fault, an underrun, a gap longer than the bus timeout: each fails the bus and says why
     faulted = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.full(1000, 0.001), deadline_misses=[0, 0],
                            lost_frames=[0, 0], underrun_count=[0, 0], faults=("j3_drive: FAULT 0x8611",))
     underrun = _quiet_cycles(underrun_count=[2, 5])
     down = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.r_[np.full(999, 0.001), 0.25],
                         deadline_misses=[0, 1], lost_frames=[0, 0], underrun_count=[0, 0])
+    # every exchange on time, but 250 ms without a valid reply (the cycle counter held: lost frames)
+    held = cycle_report("ethercat", 0.001, cycle=[0, 1000], periods=np.full(1250, 0.001), deadline_misses=[0, 0],
+                        lost_frames=[0, 250], underrun_count=[0, 0], longest_gap=[0.002, 0.25])
+    assert held.longest_gap == 0.25
     for cycles, failure in ((faulted, "faults 1 > 0"), (underrun, "setpoint underruns 3 > 0"),
-                            (down, "longest cycle period 250 ms > 200 ms")):
+                            (down, "longest cycle period 250 ms > 200 ms"),
+                            (held, "longest gap without valid data 250 ms > 200 ms")):
         entry = cycle_summary(cycles, tol)
         assert entry["passed"] is False and entry["failures"] == [failure] and entry["verdict"] == "FAIL: " + failure
         md = open(write_report(str(tmp_path / "fail"), [], cycles, tolerances=tol)[0]).read()

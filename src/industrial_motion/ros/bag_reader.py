@@ -102,6 +102,7 @@ class StatusSeries:
     fault_messages: Tuple[str, ...]
     hardware: str
     period: float
+    longest_gap: Optional[np.ndarray] = None  # (S,) s, HardwareStatus.longest_gap (None: not recorded)
 
 
 @dataclass(frozen=True)
@@ -312,7 +313,8 @@ def read_status(bag) -> StatusSeries:
         cycle_period_mean=floats("cycle_period_mean"), cycle_period_p99=floats("cycle_period_p99"),
         cycle_period_max=floats("cycle_period_max"), cycle_jitter_max=floats("cycle_jitter_max"),
         fault=np.array([bool(m.fault) for m in msgs]), fault_messages=faults, hardware=msgs[-1].hardware,
-        period=float(msgs[-1].period))
+        period=float(msgs[-1].period),
+        longest_gap=np.array([float(getattr(m, "longest_gap", np.nan)) for m in msgs]))
 
 
 def read_cycle_periods(bag) -> CyclePeriodSeries:

@@ -133,7 +133,7 @@ def render_motion_snapshot(renderer, model, planned_q, executed_q, scene_shapes,
     ----------
     renderer : OffscreenRenderer (reused across images)
     planned_q : (K, n) rad, the planned trajectory (K >= 1)
-    executed_q : (J, n) rad, the measured joint_states of the motion (J may be 0: not executed)
+    executed_q : (J, n) rad, the measured positions of the motion (J may be 0: not executed)
     scene_shapes : obstacle shapes (viz.snapshot.load_scene_shapes)
     """
     from industrial_motion.model.kinematics import fk_batch

@@ -218,6 +218,9 @@ TCP_TRACKING = "TCP tracking error"
 BUS_FAULTS, BUS_UNDERRUNS = "faults", "setpoint underruns"
 #: Name of the bus check of the longest measured cycle period against the bus timeout.
 LONGEST_PERIOD = "longest cycle period"
+#: Name of the bus check of the longest time without valid process data (HardwareStatus.longest_gap): a
+#: cycle counter that holds while the exchanges go on at 1 ms (lost frames) shows there, not in the periods.
+LONGEST_GAP = "longest gap without valid data"
 
 
 @dataclass(frozen=True)
@@ -278,6 +281,8 @@ class Tolerances:
         out = {BUS_FAULTS: (len(c.faults), 0, not c.faults), BUS_UNDERRUNS: (c.underruns, 0, c.underruns == 0)}
         if np.isfinite(c.period_max):
             out[LONGEST_PERIOD] = (c.period_max, self.bus_timeout, bool(c.period_max <= self.bus_timeout))
+        if np.isfinite(c.longest_gap):
+            out[LONGEST_GAP] = (c.longest_gap, self.bus_timeout, bool(c.longest_gap <= self.bus_timeout))
         return out
 
     def bus_passed(self, c: "CycleReport"):
@@ -384,6 +389,7 @@ class CycleReport:
     lost_frames: int
     underruns: int
     faults: Tuple[str, ...] = ()
+    longest_gap: float = float("nan")   # s, longest time without valid process data (NaN: not recorded)
 
     @property
     def measured_periods(self) -> int:
@@ -392,7 +398,7 @@ class CycleReport:
 
 
 def cycle_report(hardware, period, cycle, periods, deadline_misses, lost_frames, underrun_count, faults=(),
-                 missing_periods=0) -> CycleReport:
+                 missing_periods=0, longest_gap=None) -> CycleReport:
     """:class:`CycleReport` of a run.
 
     Parameters
@@ -401,6 +407,7 @@ def cycle_report(hardware, period, cycle, periods, deadline_misses, lost_frames,
     cycle, deadline_misses, lost_frames, underrun_count : (S,) int, the hardware/status series
     periods : (K,) s, every measured cycle period of the run (hardware/cycle_periods), may be empty
     faults : distinct fault messages; missing_periods : int, periods absent from the recording
+    longest_gap : (S,) s, HardwareStatus.longest_gap series (its largest value is reported), or None
 
     Raises
     ------
@@ -431,10 +438,13 @@ def cycle_report(hardware, period, cycle, periods, deadline_misses, lost_frames,
                        period_p999=p999, period_max=pmax, jitter_max=jitter,
                        deadline_misses=int(np.count_nonzero(p > DEADLINE_MISS_FACTOR * period)),
                        hardware_deadline_misses=rise(deadline_misses), lost_frames=rise(lost_frames),
-                       underruns=rise(underrun_count), faults=tuple(faults))
+                       underruns=rise(underrun_count), faults=tuple(faults),
+                       longest_gap=float(np.nanmax(longest_gap)) if longest_gap is not None and len(longest_gap)
+                       and np.any(np.isfinite(longest_gap)) else float("nan"))
 
 
 # --------------------------------------------------------------------------------------------- documents
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
            "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "result_name", "Tolerances", "tolerances_for",
-           "mark", "TCP_TRACKING", "BUS_FAULTS", "BUS_UNDERRUNS", "LONGEST_PERIOD", "JERK_LIMIT_SLACK", "PLAN_NAMES"]
+           "mark", "TCP_TRACKING", "BUS_FAULTS", "BUS_UNDERRUNS", "LONGEST_PERIOD", "LONGEST_GAP", "JERK_LIMIT_SLACK",
+           "PLAN_NAMES"]

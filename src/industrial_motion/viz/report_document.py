@@ -12,8 +12,8 @@ from typing import Sequence
 import numpy as np
 
 from industrial_motion.viz.report import (BUS_FAULTS, BUS_UNDERRUNS, DEADLINE_MISS_FACTOR, JERK_LIMIT_SLACK,
-                                          LONGEST_PERIOD, PLAN_NAMES, RAD_TO_DEG, TCP_TRACKING, CycleReport,
-                                          MotionMetrics, Tolerances, mark, result_name)
+                                          LONGEST_GAP, LONGEST_PERIOD, PLAN_NAMES, RAD_TO_DEG, TCP_TRACKING,
+                                          CycleReport, MotionMetrics, Tolerances, mark, result_name)
 
 
 def _um(x):
@@ -39,7 +39,7 @@ def _check_value(quantity, x):
         return f"{x:.4g} rad"
     if quantity in (BUS_FAULTS, BUS_UNDERRUNS):
         return f"{int(x)}"
-    if quantity == LONGEST_PERIOD:
+    if quantity in (LONGEST_PERIOD, LONGEST_GAP):
         return f"{x * 1e3:.4g} ms"
     return f"{x * 1e3:.4g} mm"
 
@@ -89,8 +89,9 @@ def _tolerance_rows(t: Tolerances, joint_names=None):
              "a PTP is judged by its joint following error)", f"{t.executed_deviation * 1e3:.1f} mm"),
             (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for finite differences)", jerk),
             ("bus: faults (bus or drive) and setpoint underruns", "0"),
-            ("bus: longest cycle period (bus_timeout of config/ethercat.yaml: no valid process data for longer "
-             "is a bus fault)", f"{t.bus_timeout * 1e3:.0f} ms"),
+            ("bus: longest cycle period and longest gap without valid process data (hardware/status) "
+             "(bus_timeout of config/ethercat.yaml: no valid process data for longer is a bus fault)",
+             f"{t.bus_timeout * 1e3:.0f} ms"),
             (f"bus: deadline misses (period > {DEADLINE_MISS_FACTOR:g} × nominal), lost frames",
              "counted, not judged (host stalls are survived)")]
 
@@ -111,6 +112,8 @@ def _cycle_rows(c: CycleReport):
             (f"deadline misses (period > {DEADLINE_MISS_FACTOR:g} × nominal)", str(c.deadline_misses)),
             ("deadline misses reported by the hardware (its own criterion)", str(c.hardware_deadline_misses)),
             ("lost frames", str(c.lost_frames)), ("setpoint underruns", str(c.underruns)),
+            ("longest gap without valid process data (hardware/status)",
+             "n/a" if not np.isfinite(c.longest_gap) else f"{c.longest_gap * 1e3:.1f} ms"),
             ("faults", "; ".join(c.faults) or "none")]
 
 
