@@ -450,7 +450,7 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
         for i in range(n):
             axes[0].plot(off + m.t, m.following_error[:, i] * RAD_TO_DEG * 1e3, lw=1.0,
                          color=METHOD_COLORS[i % len(METHOD_COLORS)] if i < len(METHOD_COLORS) else "#868e96",
-                         label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f})" if k == 0 else None)
+                         label=f"{labels[i]} (max {fe[i] * RAD_TO_DEG * 1e3:.2f} mdeg)" if k == 0 else None)
         tcp_label = None
         if m.is_cartesian not in labelled:
             labelled.add(m.is_cartesian)
@@ -469,7 +469,7 @@ def tracking_error_figure(motions, joint_names=None, following_tolerance=None, t
         ax.set_ylabel(f"{name.split(' of ')[0]} [{unit}]")
         head = name[0].upper() + name[1:]
         if tol is not None:
-            head += f": max {worst * scale:.3g} {unit}, tolerance {tol * scale:.4g} {unit}: {_mark(worst <= tol)}"
+            head += f": max {worst * scale:.4g} {unit}, tolerance {tol * scale:.4g} {unit}: {_mark(worst <= tol)}"
         ax.set_title(head, fontsize=9, pad=22, color="black" if tol is None or worst <= tol else FAIL_COLOR)
         ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, frameon=False)
     _motion_xlabel(axes[1])
