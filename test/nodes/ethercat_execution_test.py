@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A trajectory through trajectory_server -> bridge -> ethercat_master -> virtual drives, then a
 drive fault during a goal: the goal aborts naming the slave, the other joints hold, a goal sent
-while faulted is rejected naming the fault, ~reset recovers and a new goal executes; a 60 ms gap of the
+while faulted is rejected naming the fault, ~reset recovers and a new goal executes; a 100 ms gap of the
 process data mid-motion delays the motion and never aborts it. Ground truth for "hold" and the final position: joint_states
 of the master (actual positions read from the drives' 0x6064)."""
 import sys
@@ -138,25 +138,23 @@ class EthercatExecution(unittest.TestCase):
         np.testing.assert_allclose(self.rec.position(), target, atol=FINAL_TOLERANCE)
 
     def test_3_a_gap_in_the_process_data_mid_motion_delays_the_motion_and_never_aborts_it(self):
-        """60 ms without a single frame answered while joint_6 moves at 2.8 rad/s: the bus cycle counter (the
-        clock of execution) holds, the motion resumes where it stopped and ends SUCCESSFUL. The server checks
-        the positions hardware/status reports with their cycle; read through joint_states stamps and the
-        nominal period it saw the set up to 60 ms (0.17 rad) ahead of the robot and aborted."""
+        """A 100 ms link outage (timed by the virtual drives themselves) while joint_6 moves at 1.4 rad/s: the
+        bus cycle counter (the clock of execution) holds, the motion resumes where it stopped and ends
+        SUCCESSFUL. The server checks the positions hardware/status reports with their cycle; read through
+        joint_states stamps and the nominal period it saw the set up to 100 ms (0.14 rad) ahead and aborted."""
         self.assertFalse(self.rec.status.fault, self.rec.status.fault_message)
-        target = self.execute([0.0, 0.0, 0.0, 0.0, 0.0, 1.5], 1.0)
-        rospy.sleep(0.5)   # about the peak speed of the quintic
+        target = self.execute([0.0, 0.0, 0.0, 0.0, 0.0, 1.5], 2.0)
+        rospy.sleep(1.0)   # about the peak speed of the quintic
         lost_before = self.rec.status.lost_frames
-        self.assertTrue(self.inject(kind="drop_frames", slave=0, value=1.0, error_code=0).success)
-        rospy.sleep(0.06)
-        self.assertTrue(self.inject(kind="clear", slave=0, value=0.0, error_code=0).success)
-        self.assertTrue(self.client.wait_for_result(rospy.Duration(10.0)))
+        self.assertTrue(self.inject(kind="silence", slave=0, value=0.1, error_code=0).success)
+        self.assertTrue(self.client.wait_for_result(rospy.Duration(15.0)))
         result = self.client.get_result()
         self.assertEqual(result.error_code, 0, result.error_string)
-        self.assertGreater(self.rec.status.lost_frames, lost_before + 20)   # the gap happened
+        self.assertGreater(self.rec.status.lost_frames, lost_before + 50)   # the gap happened
+        self.assertGreaterEqual(self.rec.status.longest_gap, 0.09)
         self.assertFalse(self.rec.status.fault, self.rec.status.fault_message)
         rospy.sleep(0.2)
         np.testing.assert_allclose(self.rec.position(), target, atol=FINAL_TOLERANCE)
-
 
 if __name__ == "__main__":
     rostest.rosrun("industrial_motion", "ethercat_execution", EthercatExecution, sys.argv)

@@ -69,13 +69,14 @@ class FaultKind:
     DROP_FRAMES = "drop_frames"  # value: fraction 0..1
     CORRUPT_FRAMES = "corrupt_frames"  # value: fraction 0..1
     DELAY_FRAMES = "delay_frames"  # value: delay, s
+    SILENCE = "silence"  # value: s from now during which no frame reaches the slaves (a link outage)
     UNPLUG = "unplug"  # slave: position 1..N
     REPLUG = "replug"
     DRIVE_FAULT = "drive_fault"  # slave, error_code
     FREEZE_ENCODER = "freeze_encoder"  # slave, value: 1 freeze / 0 release
     CLEAR = "clear"  # all network faults off, encoders released
 
-    ALL = (DROP_FRAMES, CORRUPT_FRAMES, DELAY_FRAMES, UNPLUG, REPLUG, DRIVE_FAULT, FREEZE_ENCODER, CLEAR)
+    ALL = (DROP_FRAMES, CORRUPT_FRAMES, DELAY_FRAMES, SILENCE, UNPLUG, REPLUG, DRIVE_FAULT, FREEZE_ENCODER, CLEAR)
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,7 @@ class VirtualBus:
         self.drop_fraction = 0.0
         self.corrupt_fraction = 0.0
         self.delay = 0.0
+        self.silence_until_ns = 0  # monotonic ns: frames before it are dropped unprocessed (FaultKind.SILENCE)
         self._commands = SimpleQueue()
         self._thread = None
         self._stop = threading.Event()
@@ -273,8 +275,8 @@ class VirtualBus:
             raise ValueError(f"slave position {slave} out of range 1..{len(self.slaves)} for fault {kind!r}")
         if kind in (FaultKind.DROP_FRAMES, FaultKind.CORRUPT_FRAMES) and not 0.0 <= value <= 1.0:
             raise ValueError(f"fraction {value} for {kind!r} outside 0..1")
-        if kind == FaultKind.DELAY_FRAMES and not 0.0 <= value <= 1.0:
-            raise ValueError(f"delay {value} s for {kind!r} outside 0..1 s")
+        if kind in (FaultKind.DELAY_FRAMES, FaultKind.SILENCE) and not 0.0 <= value <= 1.0:
+            raise ValueError(f"duration {value} s for {kind!r} outside 0..1 s")
         return self.call(lambda: self._inject(kind, slave, value, error_code))
 
     def _inject(self, kind, slave, value, error_code):
@@ -284,6 +286,8 @@ class VirtualBus:
             self.corrupt_fraction = float(value)
         elif kind == FaultKind.DELAY_FRAMES:
             self.delay = float(value)
+        elif kind == FaultKind.SILENCE:
+            self.silence_until_ns = time.monotonic_ns() + int(value * 1e9)
         elif kind == FaultKind.UNPLUG:
             self.unplugged_from = slave - 1
             self._update_topology()
@@ -402,6 +406,8 @@ class VirtualBus:
                 self._frames += 1
                 if arrived and realtime_ns() - arrived > stale_ns:
                     self._stale += 1  # waited in the socket while the host had us off the CPU
+                elif now < self.silence_until_ns:
+                    self._dropped += 1  # the link is out: the frame never reaches the slaves
                 elif self.drop_fraction and self.rng.random() < self.drop_fraction:
                     self._dropped += 1
                     if self.rng.random() < 0.5:  # lost on the way back: the slaves did process it
