@@ -153,10 +153,10 @@ class BusHealth:
                 break
             self.garbled_reads += 1
         with self._lock:
-            keep = [not is_al_status(st) for st in states]
-            self._al_states = [old if bad else st for st, old, bad in zip(states, self._al_states, keep)]
-            self._al_status_codes = [old if bad else c for c, old, bad in zip(codes, self._al_status_codes, keep)]
-            return min(st & 0x0F for st in self._al_states) if any(keep) else lowest
+            garbled = [not is_al_status(st) for st in states]
+            self._al_states = [old if bad else st for st, old, bad in zip(states, self._al_states, garbled)]
+            self._al_status_codes = [old if bad else c for c, old, bad in zip(codes, self._al_status_codes, garbled)]
+            return min(st & 0x0F for st in self._al_states) if any(garbled) else lowest
 
     def al(self) -> Tuple[Tuple[int, ...], Tuple[int, ...]]:
         """(AL states, AL status codes) per slave as last read."""

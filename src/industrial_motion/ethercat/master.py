@@ -40,7 +40,7 @@ from industrial_motion.ethercat.cia402 import DriveState
 from industrial_motion.ethercat.config import EthercatConfig
 from industrial_motion.ethercat.counts import wrap_int32
 from industrial_motion.ethercat.cycle import Cycle, CycleCommand, CycleInputs, CycleMode
-from industrial_motion.ethercat.faults import BusFault, BusHealth
+from industrial_motion.ethercat.faults import EC_NOFRAME, BusFault, BusHealth
 from industrial_motion.ethercat.pacing import AbsoluteSleeper, CycleTiming, CycleTimingSummary
 from industrial_motion.ethercat.supervisor import RECOVERY_TIMEOUT, Supervisor
 from industrial_motion.hardware.buffer import SetpointBuffer
@@ -436,7 +436,7 @@ class EthercatMaster(HardwareInterface):
         """Commands, the cycle's step on the decoded inputs, then its faults and outputs."""
         logic = self._cycle_logic
         commands, applied = self._drain_commands()
-        echoed = self._restore_outputs(bus)
+        echoed = wkc == EC_NOFRAME or self._restore_outputs(bus)   # no frame back: the IOmap is untouched
         late_before = logic.reply_age.late
         try:
             result = logic.step(self._decode_inputs(wkc, received_ns, commands, bus, echoed))

@@ -270,19 +270,30 @@ def read_joint_states(bag, joint_names) -> JointStateSeries:
     return JointStateSeries(np.asarray(t)[order], np.asarray(q)[order], np.asarray(qd)[order], joint_names)
 
 
+def clock_samples(t_receive, cycle):
+    """Indices of the hardware/status messages that are samples of the cycle clock: in arrival order, the
+    first message of each cycle and only cycles above every earlier one (a stall repeats a cycle; a count
+    that restarted is not mixed in). :func:`cycle_clock` and :func:`read_measured_at_cycles` share them, so
+    each measured position sits exactly on a knot of the clock."""
+    order = np.argsort(np.asarray(t_receive, dtype=float), kind="stable")
+    cycles = np.asarray(cycle, dtype=float)[order]
+    ahead = np.ones(len(cycles), dtype=bool)
+    ahead[1:] = cycles[1:] > np.maximum.accumulate(cycles)[:-1]
+    return order[ahead]
+
+
 def read_measured_at_cycles(bag, joint_names) -> Optional[JointStateSeries]:
     """hardware/status ``position`` of an open bag as a :class:`JointStateSeries` (columns in ``joint_names``
-    order, velocities NaN): the first message of each cycle, in arrival order, cycles increasing; None
-    when no status carries every joint's position."""
+    order, velocities NaN), at the :func:`clock_samples`; None when no such status carries every joint's
+    position."""
     joint_names = tuple(joint_names)
-    t, q, last = [], [], None
-    for _, msg in _messages(bag, STATUS_TOPIC):
+    rows = _messages(bag, STATUS_TOPIC)
+    t, q = [], []
+    for k in clock_samples([r for r, _ in rows], [m.cycle for _, m in rows]):
+        msg = rows[k][1]
         names, position = list(msg.joint_names), getattr(msg, "position", ())   # older bags: no position field
         if len(position) != len(names) or any(name not in names for name in joint_names):
             continue
-        if last is not None and msg.cycle <= last:
-            continue   # the same cycle again (a stall holds it) or a count that restarted
-        last = msg.cycle
         t.append(msg.header.stamp.to_sec())
         q.append(np.asarray(position, dtype=float)[[names.index(name) for name in joint_names]])
     if not t:
@@ -344,16 +355,12 @@ def read_cycle_periods(bag) -> CyclePeriodSeries:
 
 
 def cycle_clock(status: StatusSeries) -> CycleClock:
-    """:class:`CycleClock` of the status (cycle, header.stamp) pairs in arrival order: the first sample
-    of each cycle, and only cycles above every earlier one (a count that restarted is not mixed in)."""
+    """:class:`CycleClock` of the status (cycle, header.stamp) pairs at the :func:`clock_samples`."""
     if len(status.cycle) == 0:
         raise BagContentError("no hardware/status message: bus cycles cannot be placed in time")
-    order = np.argsort(status.t_receive, kind="stable")
-    cycles, stamps = status.cycle[order].astype(float), status.stamp[order].astype(float)
-    ahead = np.ones(len(cycles), dtype=bool)
-    ahead[1:] = cycles[1:] > np.maximum.accumulate(cycles)[:-1]
-    cycles, stamps = cycles[ahead], np.maximum.accumulate(stamps[ahead])
-    return CycleClock(cycles, stamps, float(status.period))
+    k = clock_samples(status.t_receive, status.cycle)
+    return CycleClock(status.cycle[k].astype(float), np.maximum.accumulate(status.stamp[k].astype(float)),
+                      float(status.period))
 
 
 # ------------------------------------------------------------------------------ late starts

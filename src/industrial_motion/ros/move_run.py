@@ -7,7 +7,6 @@ The request carries relative goals and kept orientations as PlanMotion's ``relat
 and the kinematics are imported and built in a thread while the motion runs (needed only for the
 path error afterwards).
 """
-import argparse
 import sys
 import threading
 
@@ -226,10 +225,9 @@ class MoveRunner:
             print(f"planned from the program's start {list(start)}; the robot is elsewhere (not moved)")
             return None, q_now
         print(f"== PTP to the program's start {list(start)}", flush=True)
-        status = self.run(argparse.Namespace(
-            motion="ptp", joints=list(start), xyz=[], frame="", relative=False, rpy=None, speed=0.0,
-            velocity_scaling=0.0, acceleration_scaling=0.0, planner="", planning_time=0.0, plan_only=False,
-            timeout=args.timeout))
+        from industrial_motion.ros.move_cli import parse   # the PTP exactly as `move ptp --joints ...` makes it
+
+        status = self.run(parse(["ptp", "--joints", *(repr(float(v)) for v in start), "--timeout", str(args.timeout)]))
         if status != 0:
             return status, q_now
         q_now = _measured_positions(joint_names)
