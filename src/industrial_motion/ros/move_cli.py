@@ -192,4 +192,9 @@ def main(argv):
     runner = MoveRunner()
     if not runner.connect():
         return 1
-    return runner.run_program(program, args) if program is not None else runner.run(args)
+    if program is None:
+        return runner.run(args)
+    def to_start(start):
+        """`move ptp --joints <start>` parsed as the user would type it (start already checked)."""
+        return parse(["ptp", "--joints", *(repr(float(v)) for v in start), "--timeout", str(args.timeout)])
+    return runner.run_program(program, args, to_start)

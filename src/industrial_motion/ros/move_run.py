@@ -171,9 +171,11 @@ class MoveRunner:
         return 0 if result.error_code == FollowJointTrajectoryErrorCode.SUCCESSFUL else 1
 
 
-    def run_program(self, program, args):
+    def run_program(self, program, args, to_start=None):
         """Plan a YAML program (shape checked by move_cli.program_file) as one motion sequence through
-        ``motion_planner/plan_sequence`` and execute its one trajectory; returns the exit status."""
+        ``motion_planner/plan_sequence`` and execute its one trajectory; returns the exit status.
+        ``to_start(start)``: the parsed ``move ptp --joints <start>`` (move_cli builds it), run first when
+        the robot is not at the program's start."""
         from industrial_motion.planning.program import ProgramError, program_items
         from industrial_motion.ros.params import robot_from_params
         from industrial_motion.ros.sequence_service import sequence_request
@@ -190,7 +192,7 @@ class MoveRunner:
             sys.stderr.write(f"move: error: program {args.file}: {exc}\n")
             return 2
         if program.get("start") is not None:
-            status, q_now = self._to_program_start(program["start"], q_now, model.joint_names, args)
+            status, q_now = self._to_program_start(program["start"], q_now, model.joint_names, args, to_start)
             if status is not None:
                 return status
             if not args.plan_only:
@@ -214,7 +216,7 @@ class MoveRunner:
         args.motion, args.frame = "program", ""
         return self._execute(args, res, lambda: (model, None))
 
-    def _to_program_start(self, start, q_now, joint_names, args):
+    def _to_program_start(self, start, q_now, joint_names, args, to_start):
         """(exit status or None to go on, joints then measured): a PTP to the program's ``start`` when the
         robot is farther than START_TOLERANCE from it (with --plan-only only a note: nothing moves)."""
         import numpy as np
@@ -225,9 +227,7 @@ class MoveRunner:
             print(f"planned from the program's start {list(start)}; the robot is elsewhere (not moved)")
             return None, q_now
         print(f"== PTP to the program's start {list(start)}", flush=True)
-        from industrial_motion.ros.move_cli import parse   # the PTP exactly as `move ptp --joints ...` makes it
-
-        status = self.run(parse(["ptp", "--joints", *(repr(float(v)) for v in start), "--timeout", str(args.timeout)]))
+        status = self.run(to_start(start))
         if status != 0:
             return status, q_now
         q_now = _measured_positions(joint_names)
