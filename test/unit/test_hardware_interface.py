@@ -420,9 +420,15 @@ class SetpointRecorder:
         self.positions.append(sp.position.copy())
 
 
+#: s, stall timeout of the stall tests: above this host's own stalls under load (up to 0.18 s seen), so only the
+#: injected stall decides (a 50 ms timeout faulted once on a 100 ms host stall under stress-ng).
+STALL_TEST_TIMEOUT = 0.3
+
+
 def _sim_move_with_stall(stall):
     vmax = np.full(3, 2.0)
-    hw = SimulatedHardware(NAMES, PERIOD, AMAX, ServoModel.for_limits(vmax, AMAX), np.zeros(3))
+    hw = SimulatedHardware(NAMES, PERIOD, AMAX, ServoModel.for_limits(vmax, AMAX), np.zeros(3),
+                           stall_timeout=STALL_TEST_TIMEOUT)
     recorder = SetpointRecorder(hw)
     hw.state_sink = recorder
     m = 600
@@ -456,7 +462,7 @@ def test_sim_survives_a_stall_below_the_timeout_playing_every_row_in_order(stall
 
 
 def test_sim_stall_beyond_the_timeout_is_a_fault_a_synchronized_stop_and_a_reset():
-    hw, recorder, first, rows, vmax = _sim_move_with_stall(0.060)
+    hw, recorder, first, rows, vmax = _sim_move_with_stall(STALL_TEST_TIMEOUT + 0.1)
     try:
         assert wait_for(lambda: hw.status().fault, 10.0, poll=0.002)
         faulted_at = hw.status().cycle
@@ -468,7 +474,7 @@ def test_sim_stall_beyond_the_timeout_is_a_fault_a_synchronized_stop_and_a_reset
         hw.setpoint_buffer.write_chunk(hw.status().cycle + 10, np.tile(recorder.positions[-1], (5, 1)), None, 3)
     finally:
         hw.stop()
-    assert "stall_timeout 50.0 ms" in status.fault_message and not status.moving
+    assert f"stall_timeout {STALL_TEST_TIMEOUT * 1e3:.1f} ms" in status.fault_message and not status.moving
     played = np.array(recorder.positions)
     velocity = np.diff(played, axis=0) / PERIOD
     acceleration = np.abs(np.diff(velocity, axis=0)) / PERIOD
