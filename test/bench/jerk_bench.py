@@ -37,7 +37,7 @@ from industrial_motion.model.robot import load_robot, robot_paths
 from industrial_motion.timing.constraints import CartesianConstraint
 from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import sample_at_period
-from timing_bench import circ_case, lin_case, ompl_case, random_paths
+from timing_bench import irb120_circ, irb120_lin, ompl_case, random_paths
 
 PERIOD = 1e-3  # s
 VIOLATION_RTOL = 1e-6
@@ -124,7 +124,7 @@ def cartesian_rows(model):
     print(f"| {'case':<10} | {'v m/s':>6} | {'cruise error %':>14} | {'peak TCP jerk m/s³':>18} | "
           f"{'max|Δq′′|/(j·1ms)':>18} | {'CPU s':>6} |")
     print(f"|{'-' * 12}|{'-' * 8}|{'-' * 16}|{'-' * 20}|{'-' * 20}|{'-' * 8}|")
-    for name, jp in (("LIN", lin_case(model)), ("CIRC", circ_case(model))):
+    for name, jp in (("LIN", irb120_lin(model)[0]), ("CIRC", irb120_circ(model)[0])):
         for v in (0.1, 0.25, 0.5, 1.0):
             cart = CartesianConstraint.from_joint_path(jp, v, model.cartesian_limits, model)
             elapsed, tp = cpu(lambda: time_parameterize(jp.positions, model, cartesian=cart, jerk_limited=True))
@@ -142,7 +142,7 @@ def cartesian_rows(model):
 
 def main():
     model = load_robot(*robot_paths())
-    cases = [("LIN", lin_case(model).positions), ("CIRC", circ_case(model).positions),
+    cases = [("LIN", irb120_lin(model)[0].positions), ("CIRC", irb120_circ(model)[0].positions),
              ("OMPL PTP", ompl_case(model)[0])]
     cases += [(f"random {i}", q) for i, q in enumerate(random_paths(model))]
     results = {"acc-only": [], "jerk-limited": [], "TOPP-RA": [], "Ruckig smoothing": []}

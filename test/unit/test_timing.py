@@ -3,6 +3,9 @@
 Oracles: the analytic trapezoid of a straight joint path, the 1-D bang-bang lower bound of every
 joint, TOPP-RA (toppra 0.6.10) on the same spline path, and the robot's Jacobian / FK (independent of
 the timing code) for TCP speed and straightness."""
+import os
+import sys
+
 import numpy as np
 import pytest
 import scipy.interpolate
@@ -15,7 +18,7 @@ import toppra.constraint
 from industrial_motion.errors import InvalidInput, TimingError
 from industrial_motion.model.limits import JointLimits
 from industrial_motion.timing.constraints import CartesianConstraint
-from industrial_motion.timing.grid import BoundaryStateOffPath, UnreachableSpeed
+from industrial_motion.timing.grid import BoundaryStateOffPath, UnreachableSpeed, stranded_interval, times_from
 from industrial_motion.timing.path import GeometricPath
 from industrial_motion.timing.stop import stop_along_path
 from industrial_motion.timing.parameterize import time_parameterize
@@ -520,6 +523,29 @@ def test_jerk_limited_random_paths_stay_within_v_a_j_with_continuous_acceleratio
     # never faster than the acceleration-only optimum, and not much slower
     assert fast.duration <= tp.duration <= 1.25 * fast.duration
     np.testing.assert_allclose(tp.waypoints.positions, q, atol=1e-6)
+
+
+def test_stranded_interval_finds_rest_at_both_ends_of_an_interval():
+    # path speeds 0, 2, 2e-9, 0 rad/s: the last interval starts a rounding error above rest and ends at rest
+    assert stranded_interval(np.array([0.0, 4.0, 4e-18, 0.0])) == 2
+    assert stranded_interval(np.array([0.0, 4.0, 1.0, 0.0])) is None
+    assert stranded_interval(np.array([0.0, 4.0, 0.0, 4.0, 0.0])) is None  # a stop at a grid point: one end moves
+    with pytest.raises(UnreachableSpeed, match="grid interval 2"):
+        times_from(np.array([0.0, 1.0, 2.0, 3.0]), np.array([0.0, 4.0, 4e-18, 0.0]))
+
+
+def test_jerk_limited_timing_of_a_path_whose_tightened_grid_strands_the_motion():
+    # seed 62 of test/bench/timing_robustness_bench.py (91 waypoints, IRB 120): the second tightening
+    # round's solve ended one interval early at ṡ² = 6.7e-15 and its duration was 7.65e6 s (a 57 GiB
+    # sample array, MemoryError); the stranded grid is now refined like any other that strands a motion
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bench"))
+    from timing_robustness_bench import MODEL, random_walk
+    q = random_walk(np.random.default_rng(62), MODEL.limits)
+    fast = time_parameterize(q, MODEL)
+    tp = time_parameterize(q, MODEL, jerk_limited=True)
+    assert fast.duration <= tp.duration <= 2.0 * fast.duration, (fast.duration, tp.duration)
+    assert_jerk_limited(tp.trajectory, MODEL.limits.max_velocity, MODEL.limits.max_acceleration,
+                        MODEL.limits.max_jerk)
 
 
 def test_jerk_limited_timing_is_rest_to_rest_and_needs_jerk_limits():

@@ -27,6 +27,9 @@ REFINE_THRESHOLD = 0.98
 VERTEX_REFINE_STEPS = (0.1, 0.02)
 #: Uniform points per interval scanned for the peak of every near-binding limit before refining it.
 PEAK_SCAN_POINTS = 11
+#: A path speed below this fraction of the fastest one counts as rest when an interval is checked for
+#: rest at both of its ends (dimensionless; see :func:`stranded_interval`).
+STRANDED_SPEED_RTOL = 1e-6
 #: Rows whose u coefficient is below this are treated as bounds on x alone (dimensionless, s² units).
 PIVOT_EPS = 1e-12
 #: Second differences of a sampled ratio below this are a degenerate parabola (dimensionless ratios).
@@ -368,17 +371,30 @@ class GridSolution:
     scale: Optional[np.ndarray] = None
 
 
-def times_from(grid, x, t0=0.0):
+def stranded_interval(x):
+    """First grid interval whose path speed is zero at both ends, or None.
+
+    "Zero" is below ``STRANDED_SPEED_RTOL`` of the fastest path speed of ``x`` ((N+1,), rad²/s²): a
+    pass that lands a rounding error above rest (ṡ² ~ 1e-15) on an interval that must then end at
+    rest would otherwise take ~1e7 s to cross it. Such an interval is a property of the grid (the
+    motion stopped one interval early), not of the path: the solver refines the grid."""
     sd = np.sqrt(np.maximum(x, 0.0))
-    denom = sd[:-1] + sd[1:]
-    delta = np.diff(grid)
-    with np.errstate(divide="ignore"):
-        dt = 2.0 * delta / denom
-    if not np.all(np.isfinite(dt)):
-        i = int(np.argmax(~np.isfinite(dt)))
+    tiny = STRANDED_SPEED_RTOL * float(sd.max(initial=0.0))
+    stuck = np.nonzero((sd[:-1] <= tiny) & (sd[1:] <= tiny))[0]
+    return int(stuck[0]) if stuck.size else None
+
+
+def times_from(grid, x, t0=0.0):
+    """Times (N+1,) s at the grid points for squared path speeds ``x`` (constant path acceleration
+    per interval: Δt = 2Δs / (ṡ_i + ṡ_{i+1})).
+
+    Raises UnreachableSpeed where an interval is stranded (:func:`stranded_interval`)."""
+    i = stranded_interval(x)
+    if i is not None:
         raise UnreachableSpeed(f"the path speed is zero on both ends of grid interval {i} "
                                f"(s = {grid[i]:.6g} rad): the path cannot be traversed")
-    return t0 + np.concatenate([[0.0], np.cumsum(dt)])
+    sd = np.sqrt(np.maximum(x, 0.0))
+    return t0 + np.concatenate([[0.0], np.cumsum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:]))])
 
 
 def point_speed_cap(path, constraints, s):

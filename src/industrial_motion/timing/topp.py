@@ -44,7 +44,8 @@ import numpy as np
 
 from industrial_motion.errors import TimingError
 from industrial_motion.timing.grid import (PIVOT_EPS, GridSolution, IntervalProblem, UnreachableSpeed, envelope_mask,
-                                           flat_rows, interval_ratio, point_speed_cap, times_from)
+                                           flat_rows, interval_ratio, point_speed_cap, stranded_interval,
+                                           times_from)
 from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL
 
 #: Exponent of the tightening step: scale ← scale / ratio**TIGHTEN_EXPONENT (dimensionless).
@@ -346,6 +347,10 @@ def _tighten(solve_once, scale, n_intervals):
         bad = factor < 1.0
         scale[bad] *= factor[bad]
         changed_upto = int(np.nonzero(bad)[0].max()) + 1
+    stuck = stranded_interval(x)
+    if stuck is not None:
+        raise TimingError(f"the motion comes to rest at both ends of grid interval {stuck} (s = {sol_grid[stuck]:.6g} "
+                          "rad): the grid strands it")
     if worst > 1.0 + LIMIT_CHECK_RTOL:
         raise TimingError(f"limits still exceeded by a relative {worst - 1.0:.3g} (tolerance {LIMIT_CHECK_RTOL:g}) "
                           f"inside the grid after {rounds} tightening rounds")
