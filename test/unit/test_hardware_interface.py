@@ -7,7 +7,7 @@ from event_wait import wait_for
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.ethercat.pacing import CycleTiming
-from industrial_motion.hardware.buffer import SetpointBuffer
+from industrial_motion.hardware.buffer import JOIN_ACCELERATION_FRACTION, SetpointBuffer, join_offset
 from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
                                                   periods_from_ring)
 from industrial_motion.hardware.servo_model import ServoModel, SimulatedDrives
@@ -381,15 +381,73 @@ def test_starts_report_each_trajectory_once_and_keep_the_last_few():
     assert buf.status_fields()["delivery_margin_min"] == 80
 
 
-def test_late_chunk_while_moving_skips_its_past_rows():
+def stop_rows(p0, v0, a, m):
+    """(m, 3) positions and velocities of a stop from p0 (3,) at v0 (3,) rad/s with constant
+    deceleration a (3,) rad/s^2, then at rest (the oracle: closed form, not the buffer's profile)."""
+    t = np.arange(m)[:, None] * PERIOD
+    t_stop = np.abs(v0) / a
+    tc = np.minimum(t, t_stop)
+    sign = np.sign(v0)
+    return p0 + v0 * tc - sign * a * tc**2 / 2.0, np.where(t < t_stop, v0 - sign * a * t, 0.0)
+
+
+@pytest.mark.parametrize("lateness", [5, 20, 60])
+def test_late_chunk_while_moving_joins_the_motion_without_a_step(lateness):
+    # moving at 1 rad/s on joint a; a stop bridged at cycle 15 (continuous there) arrives `lateness`
+    # cycles after cycle 15 was played. Played as sent, the first row still to play would be
+    # a t^2 / 2 behind the motion: 60 cycles late, 0.018 rad in one cycle (18 rad/s).
+    buf = SetpointBuffer(NAMES, PERIOD, AMAX)
+    v0 = np.array([1.0, 0.0, 0.0])
+    rows = ramp_rows(np.zeros(3), v0, 1000)
+    buf.write_chunk(0, rows, np.tile(v0, (1000, 1)), 1)
+    arrival = 15 + lateness
+    before, v_before, _ = play(buf, range(0, arrival))
+    stop_p, stop_v = stop_rows(rows[15], v0, AMAX, 1000)
+    buf.write_chunk(15, stop_p, stop_v, 2)
+    after, v_after, sps = play(buf, range(arrival, 1015))
+    p = np.vstack([before, after])
+    v = np.vstack([v_before, v_after])
+    acc = np.diff(p, 2, axis=0) / PERIOD**2          # the drive's view: second differences of the positions
+    assert np.all(np.abs(acc) <= AMAX * (1.0 + JOIN_ACCELERATION_FRACTION) * (1 + 1e-6) + 1e-6), np.abs(acc).max(0)
+    assert np.all(np.abs(np.diff(v, axis=0)) <= AMAX * PERIOD * (1.0 + JOIN_ACCELERATION_FRACTION) + 1e-9)
+    assert np.all(np.abs(v[:, 0]) <= 1.0 + 1e-9)     # never faster than the motion it stops
+    # the join ends inside the chunk: from there on the chunk's rows exactly, and the stop's rest
+    sent = stop_p[arrival - 15:]                      # the chunk's rows of the cycles played after its arrival
+    differs = np.nonzero(np.any(np.abs(after - sent) > 1e-12, axis=1))[0]
+    assert differs.size and differs.max() == differs.size - 1 < 600   # one join at the start, then as sent
+    np.testing.assert_allclose(after[differs.size:], sent[differs.size:], rtol=0, atol=1e-12)
+    assert buf.late_chunks == 1 and buf.joined_late_chunks == 1 and buf.cycle_offset == 0
+    assert all(s.trajectory_id == 2 for s in sps)
+
+
+def test_late_discontinuous_chunk_while_moving_is_joined_within_its_rows():
+    # a chunk that does not continue the motion at all (half the position, half the speed), 5 cycles late
     buf = SetpointBuffer(NAMES, PERIOD, AMAX)
     rows = ramp_rows(np.zeros(3), [1.0, 0, 0], 100)
     buf.write_chunk(0, rows, None, 1)
     play(buf, range(0, 20))
     buf.write_chunk(15, rows[15:] * 0.5, None, 2)
-    p, _, _ = play(buf, range(20, 25))
-    np.testing.assert_allclose(p, rows[20:25] * 0.5)
-    assert buf.cycle_offset == 0 and buf.late_chunks == 1
+    p, _, _ = play(buf, range(20, 100))
+    assert abs(p[0, 0] - rows[20, 0]) < 1.5e-3      # continues where the motion is (not 0.01 rad back)
+    np.testing.assert_allclose(p[-1], rows[99] * 0.5, atol=1e-12)   # and ends on the chunk's last row
+    assert buf.cycle_offset == 0 and buf.late_chunks == 1 and buf.joined_late_chunks == 1
+
+
+def test_join_offset_decays_position_and_velocity_within_the_acceleration_bound():
+    dp, dv, amax = np.array([0.01, -0.002, 0.0]), np.array([0.5, 0.1, 0.0]), np.array([5.0, 2.5, 10.0])
+    p, v = join_offset(dp, dv, amax, PERIOD, 10_000)
+    np.testing.assert_allclose(p[0], dp)
+    np.testing.assert_allclose(v[0], dv)
+    full = np.vstack([p, np.zeros((3, 3))])        # row m and on: zero offset
+    acc = np.diff(full, 2, axis=0) / PERIOD**2
+    assert np.all(np.abs(acc) <= amax * 1.01), (np.abs(acc).max(0), amax)
+    # the fewest cycles: one cycle less would break the bound of its slowest joint
+    m = p.shape[0]
+    duration = m * PERIOD
+    assert 5.7735 * 0.01 / duration**2 + 3.9402 * 0.5 / duration <= 5.0 * (1 + 1e-3)
+    shorter = (m - 1) * PERIOD
+    assert 5.7735 * 0.01 / shorter**2 + 3.9402 * 0.5 / shorter > 5.0
+    assert join_offset(dp, dv, amax, PERIOD, 7)[0].shape == (7, 3)   # never longer than the chunk
 
 
 def test_joint_handles_read_the_state_and_command_of_their_joint():

@@ -12,6 +12,11 @@ Buffer rules (docs/architecture.md, "the bridge"):
   appends the chunk, so a new goal replaces the old one from a cycle in the near future.
 * ``next_setpoint(cycle, ...)`` plays the row of ``cycle``. Rows of cycles already past are
   discarded (a late cycle skips rows, it never replays them).
+* A chunk that arrives while moving after its first cycle was played (a replacement whose
+  transport took longer than the trajectory server's lead) cannot be played as sent: its rows of
+  the cycles already played are lost, and its first row still to play differs from where the
+  motion is. It is joined to the motion by an offset that decays to zero within the acceleration
+  limits (``_joined_late_rows``): no position or velocity step, then the chunk's rows exactly.
 * A chunk that arrives late for a motion starting from rest (its first row equals the held
   position) is delayed by its lateness instead of losing its first rows; later chunks keep
   that cycle offset (``cycle_offset``) until the next on-time start from rest.
@@ -40,6 +45,37 @@ from industrial_motion.hardware.stop_ramp import SynchronizedStop
 PERIOD_RELATIVE_TOLERANCE = 1e-6
 #: Trajectories whose start (requested and played cycle) ``HardwareStatus.started_*`` reports.
 STARTED_HISTORY = 8
+#: Largest acceleration of the offset that joins a chunk arriving late while moving, per joint, as a
+#: fraction of its acceleration limit (dimensionless; see ``SetpointBuffer._joined_late_rows``).
+JOIN_ACCELERATION_FRACTION = 0.5
+#: Peaks of the second derivatives of the quintic Hermite basis on [0, 1] that decays a position
+#: offset (1 - 10σ³ + 15σ⁴ - 6σ⁵) and a velocity offset (σ - 6σ³ + 8σ⁴ - 3σ⁵), dimensionless.
+_H0_ACCELERATION_PEAK = 10.0 / np.sqrt(3.0)
+_H1_ACCELERATION_PEAK = 3.94023395296944
+
+
+def join_offset(dp, dv, max_acceleration, period, max_rows):
+    """Offset rows that decay a position / velocity difference to zero: ``(positions (m, n) rad,
+    velocities (m, n) rad/s)`` at cycles 0 … m-1, the quintic Hermite curve from ``(dp, dv, 0)`` at
+    row 0 to ``(0, 0, 0)`` at row m.
+
+    ``m`` is the fewest cycles for which every joint's offset acceleration stays within
+    ``max_acceleration`` ((n,) rad/s²; from the bound |a| ≤ 5.774 |dp| / D² + 3.940 |dv| / D over
+    the duration D = m · period), at least one cycle and at most ``max_rows``.
+    """
+    dp, dv = np.asarray(dp, dtype=float), np.asarray(dv, dtype=float)
+    a = np.asarray(max_acceleration, dtype=float)
+    b = _H1_ACCELERATION_PEAK * np.abs(dv)
+    duration = (b + np.sqrt(b * b + 4.0 * a * _H0_ACCELERATION_PEAK * np.abs(dp))) / (2.0 * a)
+    m = int(min(max(np.ceil(float(duration.max(initial=0.0)) / period - 1e-9), 1), max_rows))
+    d = m * period
+    sigma = (np.arange(m) / m)[:, None]
+    h0 = 1.0 - 10.0 * sigma**3 + 15.0 * sigma**4 - 6.0 * sigma**5
+    h1 = sigma - 6.0 * sigma**3 + 8.0 * sigma**4 - 3.0 * sigma**5
+    h0d = (-30.0 * sigma**2 + 60.0 * sigma**3 - 30.0 * sigma**4) / d
+    h1d = 1.0 - 18.0 * sigma**2 + 32.0 * sigma**3 - 15.0 * sigma**4
+    return dp * h0 + dv * d * h1, dp * h0d + dv * h1d
+
 
 
 @dataclass(frozen=True)
@@ -94,6 +130,8 @@ class SetpointBuffer:
         self.underrun_count = 0
         #: Chunks whose first row arrived for a cycle already played.
         self.late_chunks = 0
+        #: Of those, the chunks that arrived while moving, joined to the motion (``_joined_late_rows``).
+        self.joined_late_chunks = 0
         #: Cycles by which chunks are delayed after a late start from rest (see ``_place``).
         self.cycle_offset = 0
         #: Delivery margin of moving chunks (cycles between arrival and the play of row 0, before
@@ -136,6 +174,8 @@ class SetpointBuffer:
                 self.cycle_offset = 0
             self._note_delivery(first_cycle, int(trajectory_id))
             first_cycle = self._place(first_cycle, pos[0])
+            if self._last is not None and first_cycle <= self._last.cycle:
+                pos, vel = self._joined_late_rows(first_cycle, pos, vel)
             self._replace_from(first_cycle, pos, vel, ids)
             self._stop = None
             self._underrun = False
@@ -189,6 +229,42 @@ class SetpointBuffer:
         else:
             self._first = first_cycle
             self._pos, self._vel, self._ids = pos, vel, ids
+
+    def _joined_late_rows(self, first_cycle, pos, vel):
+        """The rows of a chunk that arrived while moving after its first cycle was played (lock held),
+        joined to the motion the robot is in: ``(positions, velocities)`` of the chunk, the rows
+        still to play offset by a decaying quintic (:func:`join_offset`).
+
+        The chunk's rows of the cycles already played are lost; the first row still to play (cycle
+        ``c0``) differs from the row the old motion had queued for ``c0`` by ``Δp`` and ``Δv``
+        (a replacement bridged at ``first_cycle`` from the old motion diverges from it as the time
+        since ``first_cycle``). Playing it as sent would be a position step ``Δp`` in one cycle; the
+        offset, ``Δp`` / ``Δv`` at ``c0`` and zero with zero velocity and acceleration
+        ``join_offset`` cycles later, makes the played position and velocity continuous, and its
+        own acceleration is at most ``JOIN_ACCELERATION_FRACTION`` of each joint's limit where the
+        chunk has the rows for it (the join ends before the chunk's last row; a shorter chunk makes it
+        steeper).
+        """
+        last = self._last
+        c0 = last.cycle + 1
+        k_new = c0 - first_cycle
+        if k_new >= pos.shape[0] - 1:
+            return pos, vel  # at most its last row is left: the hardware holds it, nothing to join
+        k_old = c0 - self._first
+        queued = 0 <= k_old < len(self._pos) and not np.isnan(self._pos[k_old, 0])
+        old_p = self._pos[k_old] if queued else last.position + last.velocity * self.period
+        old_v = self._vel[k_old] if queued and not np.isnan(self._vel[k_old, 0]) else last.velocity
+        new_v = vel[k_new] if not np.isnan(vel[k_new, 0]) else (pos[k_new] - last.position) / self.period
+        p_off, v_off = join_offset(old_p - pos[k_new], old_v - new_v,
+                                   JOIN_ACCELERATION_FRACTION * self.max_acceleration, self.period,
+                                   pos.shape[0] - k_new - 1)
+        pos, vel = pos.copy(), vel.copy()
+        m = p_off.shape[0]
+        pos[k_new:k_new + m] += p_off
+        if not np.isnan(vel[0, 0]):
+            vel[k_new:k_new + m] += v_off
+        self.joined_late_chunks += 1
+        return pos, vel
 
     def _note_delivery(self, first_cycle, trajectory_id):
         """Delivery margin and requested start of a chunk (lock held; id 0 = hold, not counted)."""
