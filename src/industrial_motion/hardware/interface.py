@@ -368,6 +368,7 @@ class ChunkReceipt:
 
     late: bool              # its first row was for a cycle already played
     delayed: bool           # ... and the start from rest was delayed (cycle_offset grew)
+    joined: bool            # ... or, arriving while moving, it was joined to the motion (buffer._joined_late_rows)
     cycle_offset: int       # cycles, after the write
     played_cycle: int       # last cycle played when it arrived (-1 before the first)
 
@@ -444,11 +445,12 @@ class HardwareInterface(abc.ABC):
             Period, joints or arrays of the chunk do not fit the buffer (nothing is written).
         """
         buffer = self.setpoint_buffer
-        late_before, offset_before = buffer.late_chunks, buffer.cycle_offset
+        late_before, offset_before, joined_before = buffer.late_chunks, buffer.cycle_offset, buffer.joined_late_chunks
         buffer.write(chunk)
         last = buffer.last_setpoint
         return ChunkReceipt(buffer.late_chunks != late_before, buffer.cycle_offset > offset_before,
-                            int(buffer.cycle_offset), -1 if last is None else int(last.cycle))
+                            buffer.joined_late_chunks != joined_before, int(buffer.cycle_offset),
+                            -1 if last is None else int(last.cycle))
 
     def joint_handle(self, name) -> JointHandle:
         """Handle of joint ``name``.

@@ -74,8 +74,10 @@ class HardwareNode:
             rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played; start from rest "
                           "delayed (cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
         elif receipt.late:
-            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played: rows for played "
-                          "cycles skipped", msg.first_cycle + receipt.cycle_offset, receipt.played_cycle)
+            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played while moving: %s",
+                          msg.first_cycle + receipt.cycle_offset, receipt.played_cycle,
+                          "joined to the motion (an offset that decays within half the acceleration limits)"
+                          if receipt.joined else "only its last row was left, held")
 
     def _loop(self, rate_hz, publish):
         rate = rospy.Rate(rate_hz)
