@@ -41,6 +41,14 @@ class FrameProcessor:
 
     def __init__(self):
         self._records = [[0] * 8 for _ in range(MAX_DATAGRAMS)]
+        # command -> bound handler(chain, dg, buf, view, now); NOP and unknown commands pass untouched
+        self._handlers = {
+            EC_CMD_APRD: self._position_access, EC_CMD_APWR: self._position_access, EC_CMD_APRW: self._position_access,
+            EC_CMD_FPRD: self._station_access, EC_CMD_FPWR: self._station_access, EC_CMD_FPRW: self._station_access,
+            EC_CMD_BRD: self._broadcast_access, EC_CMD_BWR: self._broadcast_access, EC_CMD_BRW: self._broadcast_access,
+            EC_CMD_LRD: self._logical_access, EC_CMD_LWR: self._logical_access, EC_CMD_LRW: self._logical_access,
+            EC_CMD_ARMW: self._read_multiple_write, EC_CMD_FRMW: self._read_multiple_write,
+        }
 
     def process(self, chain, buf, view, n, now):
         """Process the EtherCAT frame in ``buf[:n]`` (``view`` = memoryview of ``buf``) in place
@@ -50,10 +58,28 @@ class FrameProcessor:
         if buf[12] != 0x88 or buf[13] != 0xA4:
             return False
         ecat = _U16.unpack_from(buf, ETH_HEADER_SIZE)[0]
-        if ecat >> 12 != ECAT_TYPE_COMMANDS:
-            buf[6] |= SOURCE_MAC_PROCESSED_BIT
-            return True
-        end = min(ETH_HEADER_SIZE + ECAT_HEADER_SIZE + (ecat & 0x07FF), n)
+        if ecat >> 12 == ECAT_TYPE_COMMANDS:
+            count = self._parse(buf, min(ETH_HEADER_SIZE + ECAT_HEADER_SIZE + (ecat & 0x07FF), n))
+            records = self._records
+            handlers = self._handlers
+            # Datagram-major order gives the same result as the wire's slave-major order: a slave's
+            # memory is private and each datagram meets the slaves in line order either way.
+            for k in range(count):
+                dg = records[k]
+                handler = handlers.get(dg[0])
+                if handler is not None:
+                    handler(chain, dg, buf, view, now)
+            for k in range(count):
+                dg = records[k]
+                _U16.pack_into(buf, dg[7] + 2, dg[1])
+                _U16.pack_into(buf, dg[5], dg[6] & 0xFFFF)
+        buf[6] |= SOURCE_MAC_PROCESSED_BIT
+        return True
+
+    def _parse(self, buf, end):
+        """Fill the datagram records from the EtherCAT datagrams in ``buf[16:end]`` (ETG.1000.4
+        Table 21 header: cmd, idx, ADP, ADO, length with the "more datagrams" bit 15, IRQ; data;
+        WKC); return how many. A datagram cut off by ``end`` ends the list."""
         pos = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
         records = self._records
         count = 0
@@ -71,51 +97,62 @@ class FrameProcessor:
             pos = wkc_off + WKC_SIZE
             if not dlen_raw & 0x8000:
                 break
-        # Datagram-major order gives the same result as the wire's slave-major order: a slave's
-        # memory is private and each datagram meets the slaves in line order either way.
-        for k in range(count):
-            dg = records[k]
-            cmd = dg[0]
-            if cmd == EC_CMD_LRW or cmd == EC_CMD_LRD or cmd == EC_CMD_LWR:
-                dg[6] += _logical(chain, cmd != EC_CMD_LWR, cmd != EC_CMD_LRD, dg[1] | (dg[2] << 16),
-                                  dg[3], buf, dg[4], now)
-            elif cmd == EC_CMD_FRMW or cmd == EC_CMD_ARMW:
-                adp, ado, dlen, data = dg[1], dg[2], dg[3], dg[4]
-                armw = cmd == EC_CMD_ARMW
-                # the addressed slave reads into the datagram, every other slave writes what passes it
-                for esc in chain:
-                    if (adp == 0) if armw else (adp == esc.station):
-                        dg[6] += _physical(esc, 0, dg, buf, view, now)
-                    elif ado == ECT_REG_DCSYSTIME and dlen >= 4:
-                        esc.dc_written = (_U32.unpack_from(buf, data)[0], now)
-                        dg[6] += 1
-                    elif esc.write(ado, view[data:data + dlen], now):
-                        dg[6] += 1
-                    if armw:
-                        adp = (adp + 1) & 0xFFFF
-                dg[1] = adp
-            elif cmd == EC_CMD_FPRD or cmd == EC_CMD_FPWR or cmd == EC_CMD_FPRW:
-                adp = dg[1]
-                for esc in chain:
-                    if adp == esc.station:
-                        dg[6] += _physical(esc, cmd - EC_CMD_FPRD, dg, buf, view, now)
-            elif cmd == EC_CMD_APRD or cmd == EC_CMD_APWR or cmd == EC_CMD_APRW:
-                adp = dg[1]
-                for esc in chain:
-                    if adp == 0:
-                        dg[6] += _physical(esc, cmd - EC_CMD_APRD, dg, buf, view, now)
-                    adp = (adp + 1) & 0xFFFF
-                dg[1] = adp
-            elif cmd == EC_CMD_BRD or cmd == EC_CMD_BWR or cmd == EC_CMD_BRW:
-                for esc in chain:
-                    dg[6] += _broadcast(esc, cmd - EC_CMD_BRD, dg, buf, view, now)
-                dg[1] = (dg[1] + len(chain)) & 0xFFFF
-        for k in range(count):
-            dg = records[k]
-            _U16.pack_into(buf, dg[7] + 2, dg[1])
-            _U16.pack_into(buf, dg[5], dg[6] & 0xFFFF)
-        buf[6] |= SOURCE_MAC_PROCESSED_BIT
-        return True
+        return count
+
+    @staticmethod
+    def _logical_access(chain, dg, buf, view, now):
+        """LRD / LWR / LRW (ETG.1000.4 5.4.3): through the FMMUs of every slave, 32-bit logical
+        address ADP | ADO << 16."""
+        cmd = dg[0]
+        dg[6] += _logical(chain, cmd != EC_CMD_LWR, cmd != EC_CMD_LRD, dg[1] | (dg[2] << 16),
+                          dg[3], buf, dg[4], now)
+
+    @staticmethod
+    def _read_multiple_write(chain, dg, buf, view, now):
+        """ARMW / FRMW (ETG.1000.4 5.4.1): the addressed slave (auto-increment ADP 0, or station
+        address ADP) reads into the datagram, every other slave writes what passes it (DC system
+        time 0x0910: latched with the host time as the slave's DC write)."""
+        adp, ado, dlen, data = dg[1], dg[2], dg[3], dg[4]
+        armw = dg[0] == EC_CMD_ARMW
+        for esc in chain:
+            if (adp == 0) if armw else (adp == esc.station):
+                dg[6] += _physical(esc, 0, dg, buf, view, now)
+            elif ado == ECT_REG_DCSYSTIME and dlen >= 4:
+                esc.dc_written = (_U32.unpack_from(buf, data)[0], now)
+                dg[6] += 1
+            elif esc.write(ado, view[data:data + dlen], now):
+                dg[6] += 1
+            if armw:
+                adp = (adp + 1) & 0xFFFF
+        dg[1] = adp
+
+    @staticmethod
+    def _station_access(chain, dg, buf, view, now):
+        """FPRD / FPWR / FPRW (ETG.1000.4 5.4.1): the slave whose station address 0x0010 equals ADP."""
+        adp = dg[1]
+        kind = dg[0] - EC_CMD_FPRD
+        for esc in chain:
+            if adp == esc.station:
+                dg[6] += _physical(esc, kind, dg, buf, view, now)
+
+    @staticmethod
+    def _position_access(chain, dg, buf, view, now):
+        """APRD / APWR / APRW (ETG.1000.4 5.4.1): the slave that sees ADP 0; every slave increments ADP."""
+        adp = dg[1]
+        kind = dg[0] - EC_CMD_APRD
+        for esc in chain:
+            if adp == 0:
+                dg[6] += _physical(esc, kind, dg, buf, view, now)
+            adp = (adp + 1) & 0xFFFF
+        dg[1] = adp
+
+    @staticmethod
+    def _broadcast_access(chain, dg, buf, view, now):
+        """BRD / BWR / BRW (ETG.1000.4 5.4.1): every slave (BRD ORs the slaves' data); every slave increments ADP."""
+        kind = dg[0] - EC_CMD_BRD
+        for esc in chain:
+            dg[6] += _broadcast(esc, kind, dg, buf, view, now)
+        dg[1] = (dg[1] + len(chain)) & 0xFFFF
 
 
 def _logical(chain, do_read, do_write, laddr, length, buf, data_off, now):
