@@ -360,81 +360,111 @@ class VirtualBus:
         self.chain = tuple(self.slaves[:active])
 
     def _run(self):
+        """The bus loop until :meth:`stop`: receive a frame, answer it, then the firmware work
+        between frames (mailboxes, drive cycles, watchdogs) and the commands of :meth:`call`."""
         if self.realtime_priority:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(self.realtime_priority)))
-        sock = self._sock
         buf = bytearray(2048)
-        view = memoryview(buf)
-        frames = FrameProcessor()
-        process = frames.process
-        filtered = self._outgoing_filtered
-        recvmsg = sock.recvmsg_into
+        receive = self._receiver(buf)
+        answer = self._answerer(buf)
+        monotonic_ns = time.monotonic_ns
+        min_frame = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
+        self._t0 = time.monotonic()
+        self._cpu0 = time.thread_time()
+        while not self._stop.is_set():
+            n, arrived = receive()
+            if n is None:
+                break
+            if n < 0:
+                continue  # our own reply looped back
+            now = monotonic_ns()
+            if n >= min_frame:
+                answer(n, arrived, now)
+            # firmware work after the reply went out
+            self._service(monotonic_ns())
+            self._run_commands()
+
+    def _receiver(self, buf):
+        """``receive() -> (n, arrived)``: the next frame into ``buf``, ``arrived`` its kernel receive
+        time (CLOCK_REALTIME ns, SO_TIMESTAMPNS; 0 if none). n = 0 after RECV_TIMEOUT without a frame
+        or on a link flap, -1 for a frame we sent ourselves (kernels without PACKET_IGNORE_OUTGOING),
+        None when the bus was stopped while the socket failed."""
+        recvmsg = self._sock.recvmsg_into
         buffers = [buf]
         anc_size = socket.CMSG_SPACE(16)
         timespec = struct.Struct("<qq")
-        send = sock.send
+        filtered = self._outgoing_filtered
+
+        def receive():
+            try:
+                n, ancdata, _, addr = recvmsg(buffers, anc_size)
+                if not filtered and addr[2] == PACKET_OUTGOING:
+                    return -1, 0
+                if ancdata:
+                    sec, nsec = timespec.unpack_from(ancdata[0][2])
+                    return n, sec * 1_000_000_000 + nsec
+                return n, 0
+            except BlockingIOError:
+                return 0, 0  # receive timeout: no frame for RECV_TIMEOUT
+            except OSError as exc:
+                if self._stop.is_set():
+                    return None, 0
+                if exc.errno not in (errno.ENETDOWN, errno.ENXIO, errno.EAGAIN):
+                    self._error = exc
+                    raise
+                time.sleep(RECV_TIMEOUT)  # link flap (the master end went down/up): a real slave just waits
+                return 0, 0
+        return receive
+
+    def _answerer(self, buf):
+        """``answer(n, arrived, now)``: the fate of the frame in ``buf[:n]`` received at ``now``
+        (monotonic ns): dropped as stale, silenced, lost or corrupted by an injected fault, or
+        processed through the chain and sent back; counts it and its receive->send time."""
+        view = memoryview(buf)
+        process = FrameProcessor().process
+        send = self._sock.send
         monotonic_ns = time.monotonic_ns
         realtime_ns = time.time_ns
         stale_ns = int(STALE_FRAME_AGE * 1e9)
         latency = self._latency
         ring_mask = LATENCY_RING - 1
-        min_frame = ETH_HEADER_SIZE + ECAT_HEADER_SIZE
+
+        def answer(n, arrived, now):
+            self._frames += 1
+            if arrived and realtime_ns() - arrived > stale_ns:
+                self._stale += 1  # waited in the socket while the host had us off the CPU
+            elif now < self.silence_until_ns:
+                self._dropped += 1  # the link is out: the frame never reaches the slaves
+            elif self.drop_fraction and self.rng.random() < self.drop_fraction:
+                self._dropped += 1
+                if self.rng.random() < 0.5:  # lost on the way back: the slaves did process it
+                    process(self.chain, buf, view, n, now)
+            elif self.corrupt_fraction and self.rng.random() < self.corrupt_fraction:
+                self._corrupt(now)
+            elif process(self.chain, buf, view, n, now):
+                if self.delay:
+                    time.sleep(self.delay)
+                if arrived and not self.delay and realtime_ns() - arrived > stale_ns:
+                    self._stale += 1  # preempted while processing: lost on the way back
+                else:
+                    send(view[:n])
+                    dt = monotonic_ns() - now
+                    latency[self._answered & ring_mask] = dt
+                    self._answered += 1
+                    self._proc_sum += dt
+                    if dt > self._proc_max:
+                        self._proc_max = dt
+        return answer
+
+    def _run_commands(self):
+        """Run the functions queued by :meth:`call`, in order, inside the bus loop."""
         commands = self._commands
-        self._t0 = time.monotonic()
-        self._cpu0 = time.thread_time()
-        while not self._stop.is_set():
-            arrived = 0
+        while not commands.empty():
             try:
-                n, ancdata, _, addr = recvmsg(buffers, anc_size)
-                if not filtered and addr[2] == PACKET_OUTGOING:
-                    continue
-                if ancdata:
-                    sec, nsec = timespec.unpack_from(ancdata[0][2])
-                    arrived = sec * 1_000_000_000 + nsec  # CLOCK_REALTIME, kernel receive time
-            except BlockingIOError:
-                n = 0  # receive timeout: no frame for RECV_TIMEOUT
-            except OSError as exc:
-                if self._stop.is_set():
-                    break
-                if exc.errno not in (errno.ENETDOWN, errno.ENXIO, errno.EAGAIN):
-                    self._error = exc
-                    raise
-                n = 0  # link flap (the master end went down/up): a real slave just waits
-                time.sleep(RECV_TIMEOUT)
-            now = monotonic_ns()
-            if n >= min_frame:
-                self._frames += 1
-                if arrived and realtime_ns() - arrived > stale_ns:
-                    self._stale += 1  # waited in the socket while the host had us off the CPU
-                elif now < self.silence_until_ns:
-                    self._dropped += 1  # the link is out: the frame never reaches the slaves
-                elif self.drop_fraction and self.rng.random() < self.drop_fraction:
-                    self._dropped += 1
-                    if self.rng.random() < 0.5:  # lost on the way back: the slaves did process it
-                        process(self.chain, buf, view, n, now)
-                elif self.corrupt_fraction and self.rng.random() < self.corrupt_fraction:
-                    self._corrupt(now)
-                elif process(self.chain, buf, view, n, now):
-                    if self.delay:
-                        time.sleep(self.delay)
-                    if arrived and not self.delay and realtime_ns() - arrived > stale_ns:
-                        self._stale += 1  # preempted while processing: lost on the way back
-                    else:
-                        send(view[:n])
-                        dt = monotonic_ns() - now
-                        latency[self._answered & ring_mask] = dt
-                        self._answered += 1
-                        self._proc_sum += dt
-                        if dt > self._proc_max:
-                            self._proc_max = dt
-            # firmware work after the reply went out
-            self._service(monotonic_ns())
-            while not commands.empty():
-                try:
-                    cmd = commands.get_nowait()
-                except Empty:
-                    break
-                cmd()
+                cmd = commands.get_nowait()
+            except Empty:
+                break
+            cmd()
 
     def _service(self, now):
         for esc, drive in zip(self.slaves, self.drives):
