@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from math import atan2, cos, hypot, pi, sin
 from dataclasses import dataclass
 
 import numpy as np
@@ -413,6 +414,7 @@ class AnalyticIk:
             float(g.p23[0]), float(g.p23[1]), float(g.w3[0]), float(g.w3[1]),
             float(g.axis3_sign), float(g.psi3), float(g.psi5), float(g.k3_offset), float(g.rho3),
         )
+        self._f_psi5 = float(g.psi5)
 
     def _solve_scalar(self, pose, ref1, ref4):
         """Same result as ``_expand(_branches(...))`` for one pose: (B, 6) q and (B,) valid, in floats."""
@@ -500,73 +502,95 @@ class AnalyticIk:
         return best
 
     def _branches_scalar(self, pose, ref1, ref4):
-        """Raw branch solutions, list of 8 lists of 6 floats (NaN where none): :meth:`_branches` in floats."""
-        (c_lat, a2x, a2z, p23x, p23z, w3x, w3z, s3sign, psi3, psi5, k3_offset, rho3) = self._f_consts
-        (wx, wy, wz), (h0, h1, h2) = self._canonical_target_scalar(pose)
+        """Raw branch solutions, list of 8 lists of 6 floats (NaN where none): :meth:`_branches` in floats.
+
+        Branch id 4 * shoulder + 2 * elbow + wrist (module docstring): the shoulder roots, per
+        shoulder root the elbow roots and q2, per elbow root the two wrist roots.
+        """
+        w, h = self._canonical_target_scalar(pose)
         out = [[math.nan] * 6] * 8
-        rho = math.hypot(wx, wy)
+        shoulder = self._shoulder_roots_scalar(w[0], w[1], ref1)
+        if shoulder is not None:
+            self._arm_branches_scalar(out, 0, shoulder[0], w, h, ref4)
+            self._arm_branches_scalar(out, 4, shoulder[1], w, h, ref4)
+        return out
+
+    def _shoulder_roots_scalar(self, wx, wy, ref1):
+        """The two shoulder roots :math:`q_1 = \\varphi \\pm \\arccos(W_{0,y}/\\rho)` rad (module
+        docstring, Paden-Kahan subproblem 3 form), or None when no q1 brings the wrist centre to
+        :math:`W_{0,y}`. On axis 1 (ρ ≈ 0) q1 is free: φ is taken from the reference ``ref1``.
+        :meth:`_shoulder_roots` in floats."""
+        c_lat = self._f_consts[0]
+        rho = hypot(wx, wy)
         if rho < STRUCTURE_TOLERANCE:
             phi, ratio1 = ref1 - 0.5 * math.pi, 0.0
         else:
-            phi, ratio1 = math.atan2(-wx, wy), c_lat / rho
+            phi, ratio1 = atan2(-wx, wy), c_lat / rho
         if abs(ratio1) > 1.0 + ACOS_SLACK:
-            return out
+            return None
         delta1 = math.acos(-1.0 if ratio1 < -1.0 else (1.0 if ratio1 > 1.0 else ratio1))
-        cos, sin, atan2, hypot, pi = math.cos, math.sin, math.atan2, math.hypot, math.pi
-        e = self._e_entries
-        e_identity = self._e_identity
+        return phi + delta1, phi - delta1
+
+    def _arm_branches_scalar(self, out, b1, q1, w, h, ref4):
+        """Fill ``out[b1:b1 + 4]`` for the shoulder root q1: the elbow roots :math:`\\theta_3 = \\psi_3
+        \\pm \\arccos(K_3/\\rho_3)`, q2 taking :math:`p_{23} + R_y(\\theta_3) w_3` onto v (subproblem 1),
+        and both wrist roots of each; left NaN when the wrist centre is out of the elbow's reach.
+        :meth:`_elbow_roots` and :meth:`_upper_arm_angle` in floats."""
+        (_, a2x, a2z, p23x, p23z, w3x, w3z, s3sign, psi3, _, k3_offset, rho3) = self._f_consts
+        wx, wy, wz = w
+        h0, h1, h2 = h
+        c1, s1 = cos(q1), sin(q1)
+        vx = c1 * wx + s1 * wy - a2x
         vz = wz - a2z
-        for i1, q1 in ((0, phi + delta1), (1, phi - delta1)):
-            c1, s1 = cos(q1), sin(q1)
-            vx = c1 * wx + s1 * wy - a2x
-            ratio3 = (0.5 * (vx * vx + vz * vz) - k3_offset) / rho3
-            if abs(ratio3) > 1.0 + ACOS_SLACK:
-                continue
-            delta3 = math.acos(-1.0 if ratio3 < -1.0 else (1.0 if ratio3 > 1.0 else ratio3))
-            z00 = c1 * h0[0] + s1 * h1[0]
-            z01 = c1 * h0[1] + s1 * h1[1]
-            z02 = c1 * h0[2] + s1 * h1[2]
-            z10 = c1 * h1[0] - s1 * h0[0]
-            z11 = c1 * h1[1] - s1 * h0[1]
-            z12 = c1 * h1[2] - s1 * h0[2]
-            z20, z21, z22 = h2
-            for i3, th3 in ((0, psi3 + delta3), (1, psi3 - delta3)):
-                c3, s3 = cos(th3), sin(th3)
-                ax = p23x + c3 * w3x + s3 * w3z
-                az = p23z - s3 * w3x + c3 * w3z
-                q2 = atan2(az * vx - ax * vz, ax * vx + az * vz)
-                ph = q2 + th3
-                cp, sp = cos(ph), sin(ph)
-                rows = (
-                    (cp * z00 - sp * z20, cp * z01 - sp * z21, cp * z02 - sp * z22),
-                    (z10, z11, z12),
-                    (sp * z00 + cp * z20, sp * z01 + cp * z21, sp * z02 + cp * z22),
-                )
-                if e_identity:
-                    m = rows
-                else:
-                    m = [[e[0][i] * rows[0][k] + e[1][i] * rows[1][k] + e[2][i] * rows[2][k] for k in range(3)] for i in range(3)]
-                m0, m1, m2 = m
-                sb = hypot(m0[1], m0[2])
-                beta = atan2(sb, m0[0])
-                if sb < WRIST_SINGULAR_SIN:
-                    q4a = ref4
-                    c4, s4 = cos(ref4), sin(ref4)
-                else:
-                    q4a = atan2(m1[0], -m2[0])
-                    r4 = hypot(m1[0], m2[0])
-                    c4, s4 = -m2[0] / r4, m1[0] / r4
-                q6a = atan2(-(c4 * m1[2] + s4 * m2[2]), c4 * m1[1] + s4 * m2[1])
-                q5a = beta - psi5
-                if sb < WRIST_SINGULAR_SIN:
-                    q4b, q5b, q6b = q4a, q5a, q6a
-                else:
-                    q4b, q5b, q6b = q4a + pi, -beta - psi5, q6a + pi
-                q3 = s3sign * th3
-                b = 4 * i1 + 2 * i3
-                out[b] = [q1, q2, q3, q4a, q5a, q6a]
-                out[b + 1] = [q1, q2, q3, q4b, q5b, q6b]
-        return out
+        ratio3 = (0.5 * (vx * vx + vz * vz) - k3_offset) / rho3
+        if abs(ratio3) > 1.0 + ACOS_SLACK:
+            return
+        delta3 = math.acos(-1.0 if ratio3 < -1.0 else (1.0 if ratio3 > 1.0 else ratio3))
+        z = ((c1 * h0[0] + s1 * h1[0], c1 * h0[1] + s1 * h1[1], c1 * h0[2] + s1 * h1[2]),  # Rz(-q1) h
+             (c1 * h1[0] - s1 * h0[0], c1 * h1[1] - s1 * h0[1], c1 * h1[2] - s1 * h0[2]),
+             h2)
+        for b, th3 in ((b1, psi3 + delta3), (b1 + 2, psi3 - delta3)):
+            c3, s3 = cos(th3), sin(th3)
+            ax = p23x + c3 * w3x + s3 * w3z
+            az = p23z - s3 * w3x + c3 * w3z
+            q2 = atan2(az * vx - ax * vz, ax * vx + az * vz)
+            q3 = s3sign * th3
+            q4a, q5a, q6a, q4b, q5b, q6b = self._wrist_roots_scalar(z, q2 + th3, ref4)
+            out[b] = [q1, q2, q3, q4a, q5a, q6a]
+            out[b + 1] = [q1, q2, q3, q4b, q5b, q6b]
+
+    def _wrist_roots_scalar(self, z, ph, ref4):
+        """The two wrist roots (q4, q5, q6 "+", then q4, q5, q6 "-") rad of :math:`z = R_z(-q_1) h`
+        (rows) and ph = q2 + θ3: X-Y-X decomposition :math:`E^T R_y(-ph) z = R_x(q_4) R_y(q_5 + \\psi_5)
+        R_x(q_6)`. At the wrist singularity (|sin β| < WRIST_SINGULAR_SIN) q4 is the reference
+        ``ref4`` and both roots coincide. :meth:`_wrist_roots` in floats."""
+        (z00, z01, z02), (z10, z11, z12), (z20, z21, z22) = z
+        cp, sp = cos(ph), sin(ph)
+        rows = (
+            (cp * z00 - sp * z20, cp * z01 - sp * z21, cp * z02 - sp * z22),
+            (z10, z11, z12),
+            (sp * z00 + cp * z20, sp * z01 + cp * z21, sp * z02 + cp * z22),
+        )
+        if self._e_identity:
+            m = rows
+        else:
+            e = self._e_entries
+            m = [[e[0][i] * rows[0][k] + e[1][i] * rows[1][k] + e[2][i] * rows[2][k] for k in range(3)] for i in range(3)]
+        m0, m1, m2 = m
+        sb = hypot(m0[1], m0[2])
+        beta = atan2(sb, m0[0])
+        if sb < WRIST_SINGULAR_SIN:
+            q4a = ref4
+            c4, s4 = cos(ref4), sin(ref4)
+        else:
+            q4a = atan2(m1[0], -m2[0])
+            r4 = hypot(m1[0], m2[0])
+            c4, s4 = -m2[0] / r4, m1[0] / r4
+        q6a = atan2(-(c4 * m1[2] + s4 * m2[2]), c4 * m1[1] + s4 * m2[1])
+        q5a = beta - self._f_psi5
+        if sb < WRIST_SINGULAR_SIN:
+            return q4a, q5a, q6a, q4a, q5a, q6a
+        return q4a, q5a, q6a, q4a + pi, -beta - self._f_psi5, q6a + pi
 
     def _canonical_target_scalar(self, pose):
         """Wrist centre (wx, wy, wz) m and rows of :math:`h = R_{bc}^T R K`: :meth:`_canonical_target` in floats."""
