@@ -7,7 +7,7 @@ from event_wait import wait_for
 
 from industrial_motion.errors import InvalidInput
 from industrial_motion.ethercat.pacing import CycleTiming
-from industrial_motion.hardware.buffer import SetpointBuffer
+from industrial_motion.hardware.buffer import SetpointBuffer, rows_kept_by_chunk
 from industrial_motion.hardware.interface import (CycleStatistics, SetpointChunkData,
                                                   periods_from_ring)
 from industrial_motion.hardware.servo_model import ServoModel, SimulatedDrives
@@ -46,6 +46,21 @@ def test_holds_initial_position_before_first_chunk_without_underrun():
     p, v, sps = play(buf, range(0, 10), q0)
     np.testing.assert_array_equal(p, np.tile(q0, (10, 1)))
     assert np.all(v == 0) and not any(s.underrun for s in sps) and buf.underrun_count == 0
+
+
+@pytest.mark.parametrize("run_first, run_rows, chunk_first, kept", [
+    (100, 10, 105, 5),   # run at cycles 100..109, chunk from 105: 100..104 stay
+    (100, 10, 100, 0),   # chunk from the run's first cycle: every row replaced
+    (100, 10, 90, 0),    # chunk from before the run: every row replaced
+    (100, 10, 109, 9),   # chunk from the run's last cycle: all but the last row stay
+    (100, 10, 110, 10),  # chunk right after the run: every row stays
+    (100, 10, 130, 10),  # chunk after a gap: every row stays
+    (100, 0, 105, 0),    # empty run
+])
+def test_the_replacement_rule_keeps_the_rows_before_the_chunk_s_first_cycle(run_first, run_rows, chunk_first, kept):
+    # hand-computed: a chunk replaces every row from its first cycle on (msg/SetpointChunk.msg);
+    # SetpointBuffer and bag_reader.reconstruct_setpoints both apply the rule through this function
+    assert rows_kept_by_chunk(run_first, run_rows, chunk_first) == kept
 
 
 def test_chunk_replaces_rows_at_and_after_its_first_cycle_and_keeps_earlier_rows():

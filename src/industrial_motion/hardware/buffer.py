@@ -42,6 +42,14 @@ PERIOD_RELATIVE_TOLERANCE = 1e-6
 STARTED_HISTORY = 8
 
 
+
+def rows_kept_by_chunk(run_first_cycle, run_rows, chunk_first_cycle):
+    """The chunk replacement rule (msg/SetpointChunk.msg): a chunk replaces every row from its first
+    cycle on. Of a run of ``run_rows`` rows, row k at cycle ``run_first_cycle + k``, a chunk starting
+    at cycle ``chunk_first_cycle`` keeps the leading rows before that cycle: returns how many (0 ..
+    ``run_rows``); the rest are replaced."""
+    return min(max(chunk_first_cycle - run_first_cycle, 0), run_rows)
+
 @dataclass(frozen=True)
 class TrajectoryStart:
     """Where a trajectory's row 0 was asked for and where it was played (bus cycles)."""
@@ -170,7 +178,7 @@ class SetpointBuffer:
         n = len(self.joint_names)
         played = 0 if self._last is None else self._last.cycle + 1 - self._first
         keep_from = min(max(played, 0), len(self._pos))
-        keep_to = min(max(first_cycle - self._first, keep_from), len(self._pos))
+        keep_to = keep_from + rows_kept_by_chunk(self._first + keep_from, len(self._pos) - keep_from, first_cycle)
         old_pos, old_vel, old_ids = (self._pos[keep_from:keep_to], self._vel[keep_from:keep_to],
                                      self._ids[keep_from:keep_to])
         if len(old_pos) and self._first + keep_to == first_cycle:

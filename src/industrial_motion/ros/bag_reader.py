@@ -23,6 +23,7 @@ import numpy as np
 import rosbag
 
 from industrial_motion.errors import InvalidInput
+from industrial_motion.hardware.buffer import rows_kept_by_chunk
 
 SETPOINT_TOPIC = "hardware/setpoints"
 JOINT_STATE_TOPIC = "joint_states"
@@ -169,18 +170,23 @@ def _column_index(chunk_names, joint_names, first_cycle):
 
 
 def _cut_from(segments, first):
-    """Drop every row at or after cycle ``first`` from ``segments`` (in place); returns how many were dropped.
+    """Drop every row at or after cycle ``first`` from ``segments`` (in place) by the replacement rule
+    (:func:`~industrial_motion.hardware.buffer.rows_kept_by_chunk`); returns how many were dropped.
 
-    Segments stay sorted by cycle (each new one starts where the rule cut the stream), so the rows at
-    or after ``first`` are a suffix: whole segments are dropped from the end, then the last one is cut.
+    Each segment is a contiguous run of rows and the segments are sorted by cycle (each new one
+    starts where the rule cut the stream), so the rows at or after ``first`` are a suffix: whole
+    segments are dropped from the end, then the last one is cut.
     """
     replaced = 0
-    while segments and segments[-1][0][0] >= first:
-        replaced += len(segments.pop()[0])
-    if segments and segments[-1][0][-1] >= first:
-        keep = segments[-1][0] < first
-        replaced += int(np.count_nonzero(~keep))
-        segments[-1] = [a[keep] for a in segments[-1]]
+    while segments:
+        start, p, v, ids = segments[-1]
+        kept = rows_kept_by_chunk(start, len(p), first)
+        replaced += len(p) - kept
+        if kept:
+            if kept < len(p):
+                segments[-1] = [start, p[:kept], v[:kept], ids[:kept]]
+            break
+        segments.pop()
     return replaced
 
 
@@ -204,7 +210,7 @@ def reconstruct_setpoints(chunks: Iterable, joint_names: Optional[Sequence[str]]
     BagContentError
         No chunk, a chunk whose positions do not have num_cycles x n values, or whose joints differ.
     """
-    segments = []  # list of [cycles (m,), positions (m, n), velocities (m, n), ids (m,)], sorted by cycle
+    segments = []  # list of [first cycle, positions (m, n), velocities (m, n), ids (m,)], sorted by cycle
     period = None
     count = replaced = 0
     for index, msg in enumerate(chunks):
@@ -226,15 +232,15 @@ def reconstruct_setpoints(chunks: Iterable, joint_names: Optional[Sequence[str]]
             v = np.full((m, n), np.nan)
         replaced += _cut_from(segments, first)
         if m:
-            segments.append([first + np.arange(m, dtype=np.int64), p, v,
-                             np.full(m, int(msg.trajectory_id), dtype=np.uint64)])
+            segments.append([first, p, v, np.full(m, int(msg.trajectory_id), dtype=np.uint64)])
         period = float(msg.period)
         count += 1
     if count == 0:
         raise BagContentError(f"no {SETPOINT_TOPIC} chunk in the bag: nothing was commanded")
     n = len(joint_names)
     if segments:
-        cycles, pos, vel, ids = (np.concatenate([s[k] for s in segments]) for k in range(4))
+        cycles = np.concatenate([start + np.arange(len(p), dtype=np.int64) for start, p, _, _ in segments])
+        pos, vel, ids = (np.concatenate([s[k] for s in segments]) for k in range(1, 4))
     else:
         cycles, pos, vel, ids = (np.zeros(0, np.int64), np.zeros((0, n)), np.zeros((0, n)), np.zeros(0, np.uint64))
     return SetpointStream(cycles, pos, vel, ids, period, tuple(joint_names), count, replaced)
