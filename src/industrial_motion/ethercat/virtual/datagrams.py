@@ -41,12 +41,12 @@ class FrameProcessor:
 
     def __init__(self):
         self._records = [[0] * 8 for _ in range(MAX_DATAGRAMS)]
-        # command -> bound handler(chain, dg, buf, view, now); NOP and unknown commands pass untouched
+        # command -> handler(chain, dg, buf, view, now); NOP and unknown commands pass untouched
         self._handlers = {
             EC_CMD_APRD: self._position_access, EC_CMD_APWR: self._position_access, EC_CMD_APRW: self._position_access,
             EC_CMD_FPRD: self._station_access, EC_CMD_FPWR: self._station_access, EC_CMD_FPRW: self._station_access,
             EC_CMD_BRD: self._broadcast_access, EC_CMD_BWR: self._broadcast_access, EC_CMD_BRW: self._broadcast_access,
-            EC_CMD_LRD: self._logical_access, EC_CMD_LWR: self._logical_access, EC_CMD_LRW: self._logical_access,
+            EC_CMD_LRD: _logical, EC_CMD_LWR: _logical, EC_CMD_LRW: _logical,
             EC_CMD_ARMW: self._read_multiple_write, EC_CMD_FRMW: self._read_multiple_write,
         }
 
@@ -100,14 +100,6 @@ class FrameProcessor:
         return count
 
     @staticmethod
-    def _logical_access(chain, dg, buf, view, now):
-        """LRD / LWR / LRW (ETG.1000.4 5.4.3): through the FMMUs of every slave, 32-bit logical
-        address ADP | ADO << 16."""
-        cmd = dg[0]
-        dg[6] += _logical(chain, cmd != EC_CMD_LWR, cmd != EC_CMD_LRD, dg[1] | (dg[2] << 16),
-                          dg[3], buf, dg[4], now)
-
-    @staticmethod
     def _read_multiple_write(chain, dg, buf, view, now):
         """ARMW / FRMW (ETG.1000.4 5.4.1): the addressed slave (auto-increment ADP 0, or station
         address ADP) reads into the datagram, every other slave writes what passes it (DC system
@@ -155,14 +147,17 @@ class FrameProcessor:
         dg[1] = (dg[1] + len(chain)) & 0xFFFF
 
 
-def _logical(chain, do_read, do_write, laddr, length, buf, data_off, now):
-    """LRD/LWR/LRW through the FMMUs of every slave; returns the WKC increment.
+def _logical(chain, dg, buf, view, now):
+    """LRD / LWR / LRW (ETG.1000.4 5.4.3) through the FMMUs of every slave, 32-bit logical address
+    ADP | ADO << 16; adds to the datagram's WKC.
 
     Byte-granular FMMUs (start bit 0, end bit 7), which SOEM programs for byte-oriented
     slaves. ETG.1000.4 5.4.3: per slave +1 if an input FMMU mapped; if an output FMMU mapped,
     +1 for LWR and +2 for LRW (its write part).
     """
-    lend = laddr + length
+    cmd, laddr, data_off = dg[0], dg[1] | (dg[2] << 16), dg[4]
+    do_read, do_write = cmd != EC_CMD_LWR, cmd != EC_CMD_LRD
+    lend = laddr + dg[3]
     inc = 0
     write_inc = 2 if do_read else 1
     for esc in chain:
@@ -189,7 +184,7 @@ def _logical(chain, do_read, do_write, laddr, length, buf, data_off, now):
                     buf[f:f + hi - lo] = mem[p:p + hi - lo]
                     inc += 1
                     break
-    return inc
+    dg[6] += inc
 
 
 def _physical(esc, kind, dg, buf, view, now):
