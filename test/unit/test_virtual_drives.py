@@ -405,12 +405,16 @@ def test_unplugged_slave_reduces_wkc_and_config_init_count(rig):
 
 def test_dropped_frames_are_lost_at_the_master(rig):
     rig.to_op()
+    dropped0 = rig.bus.stats().frames_dropped
     rig.bus.inject(FaultKind.DROP_FRAMES, value=0.5)
     wkcs = [rig.cycle() for _ in range(200)]
     rig.bus.inject(FaultKind.CLEAR)
     lost = sum(1 for w in wkcs if w <= 0)
-    stats = rig.bus.stats()
-    assert 40 <= lost <= 160 and stats.frames_dropped >= lost
+    dropped = rig.bus.stats().frames_dropped - dropped0
+    # every dropped frame is lost at the master; the master may lose a few more when the host stalls
+    # (a frame the emulator drops as stale, counted in frames_stale, or a reply after the 2 ms receive
+    # timeout), so lost == dropped only on a quiet host (it failed once as 100 lost, 99 dropped, 1 stale)
+    assert 40 <= dropped <= lost <= 160
     assert rig.cycle() == rig.master.expected_wkc
 
 
