@@ -503,7 +503,8 @@ class SequencePlanner:
         speeds = np.array([group[p].speed_limit for p in owner[1:]])
         constraint = (None if np.all(np.isinf(speeds)) else
                       PieceSpeedConstraint(length, angle, speeds, self.model.cartesian_limits))
-        timed = time_parameterize(positions, self.model, vs, acs, cartesian=constraint)
+        timed = time_parameterize(positions, self.model, vs, acs, cartesian=constraint,
+                                  jerk_limited=self.config.jerk_limited)
         if self.measure_speed_bounds:
             for p in {p for p, piece in enumerate(group) if piece.blend}:
                 group[p].speed_bound = _speed_bound(self.model, timed, timed.path.knots[owner == p])

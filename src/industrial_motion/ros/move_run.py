@@ -266,9 +266,21 @@ def print_sequence_plan(res, n_items):
     print(f"plan: SUCCESS, {n_items} items, {len(res.trajectory.points)} points, duration "
           f"{res.trajectory_duration:.3f} s, {res.stops} stops, {len(res.blend_radius)} blends, max deviation "
           f"outside the blends {res.max_path_deviation * 1e6:.2f} um, planning time {res.planning_time * 1e3:.1f} ms")
-    for k, (d, r, v) in enumerate(zip(res.blend_max_distance, res.blend_radius, res.blend_min_tcp_speed), 1):
-        print(f"blend {k}: radius {r * 1e3:.1f} mm, TCP at most {d * 1e3:.2f} mm from the junction, "
-              f"slowest TCP speed {v:.3f} m/s")
+    for line in blend_lines(res):
+        print(line)
+
+
+def blend_lines(res):
+    """One line per blend of a PlanSequence answer: its largest TCP distance from the junction against the
+    radius, its slowest TCP speed against the programmed speed (when the answer has it and it is finite)."""
+    programmed = list(res.blend_programmed_tcp_speed) or [float("nan")] * len(res.blend_radius)
+    lines = []
+    for k, (d, r, v, p) in enumerate(zip(res.blend_max_distance, res.blend_radius, res.blend_min_tcp_speed,
+                                         programmed), 1):
+        vs = f" ({v / p:.0%} of the programmed {p:.3f} m/s)" if p == p and p > 0.0 else ""
+        lines.append(f"blend {k}: radius {r * 1e3:.1f} mm, TCP at most {d * 1e3:.2f} mm from the junction, "
+                     f"slowest TCP speed {v:.3f} m/s{vs}")
+    return lines
 
 
 class _Recorder:

@@ -7,6 +7,7 @@ pose and aux point from a robot link frame with the FK of the sequence's start s
 trajectory of the sequence goes to the same FollowJointTrajectory server as single motions. Errors become
 a MoveIt error code and a message naming the item and field (``items[2] (LIN): ...``).
 """
+import numpy as np
 import rospy
 
 from industrial_motion.errors import MotionError, MoveItErrorCode
@@ -107,6 +108,8 @@ class SequenceService:
             res.blend_max_distance = [b.max_distance for b in g.blends]
             res.blend_radius = [b.radius for b in g.blends]
             res.blend_min_tcp_speed = [b.min_speed for b in g.blends]
+            res.blend_programmed_tcp_speed = [b.programmed_speed if np.isfinite(b.programmed_speed) else float("nan")
+                                              for b in g.blends]
             res.max_path_deviation = g.max_outside_deviation
             self.node.show_path(plan.tcp_poses)
             if req.execute:

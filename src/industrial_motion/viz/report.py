@@ -31,6 +31,7 @@ import numpy as np
 from industrial_motion.ethercat.config import DEFAULT_BUS_TIMEOUT
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
+from industrial_motion.viz.sequence_report import BlendResult, ProgrammedPath, SequenceRecord
 from industrial_motion.viz.series import CARTESIAN_MOTION_TYPES, motion_series, series_max
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
@@ -109,8 +110,8 @@ class MotionRecord:
 
     Attributes
     ----------
-    name : str; motion_type : "PTP", "LIN" or "CIRC"
-    ideal : IdealGeometry
+    name : str; motion_type : "PTP", "LIN", "CIRC" or a sequence's (viz.sequence_report.SEQUENCE, ...)
+    ideal : IdealGeometry, or the ProgrammedPath of a sequence
     planned_times : (K,) s from the start of the motion; planned_positions : (K, n) rad
     cartesian_path : (P, 3) m, planned TCP path of the planner (PlanMotion.cartesian_path)
     t_start, t_end : float, s, ROS time the goal was sent / the result arrived (NaN if not executed)
@@ -119,6 +120,7 @@ class MotionRecord:
     plan_error_code : int, PlanMotion.error_code (MoveItErrorCodes)
     plan_message : str; planning_time : s; planned_duration : s; tcp_speed : m/s (0 = PTP)
     joint_names : n names; planned_velocities, planned_accelerations : (K, n) rad/s, rad/s^2
+    sequence : SequenceRecord of a blended sequence (its stopped plan, its blends), else None
     """
 
     name: str
@@ -139,6 +141,7 @@ class MotionRecord:
     joint_names: Tuple[str, ...] = ()
     planned_velocities: Optional[np.ndarray] = None      # (K, n) rad/s
     planned_accelerations: Optional[np.ndarray] = None   # (K, n) rad/s^2
+    sequence: Optional[SequenceRecord] = None
 
     @property
     def executed(self):
@@ -149,6 +152,8 @@ class MotionRecord:
 
 _RECORD_ARRAYS = ("planned_times", "planned_positions", "planned_velocities", "planned_accelerations",
                   "cartesian_path")
+#: Arrays of a SequenceRecord (the stopped plan), saved next to the record's.
+_SEQUENCE_ARRAYS = ("stopped_times", "stopped_positions", "stopped_velocities")
 _RECORD_SCALARS = ("name", "motion_type", "t_start", "t_end", "result_code", "result_string", "plan_error_code",
                    "plan_message", "planning_time", "planned_duration", "tcp_speed")
 
@@ -158,10 +163,13 @@ def save_motion_record(path, record: MotionRecord):
     meta = {k: getattr(record, k) for k in _RECORD_SCALARS}
     meta["joint_names"] = list(record.joint_names)
     g = record.ideal
-    meta["ideal"] = {"kind": g.kind, "start": np.asarray(g.start, float).tolist(),
-                     "goal": np.asarray(g.goal, float).tolist(),
-                     "interim": None if g.interim is None else np.asarray(g.interim, float).tolist()}
+    meta["ideal"] = g.as_json() if isinstance(g, ProgrammedPath) else {
+        "kind": g.kind, "start": np.asarray(g.start, float).tolist(), "goal": np.asarray(g.goal, float).tolist(),
+        "interim": None if g.interim is None else np.asarray(g.interim, float).tolist()}
     arrays = {k: np.asarray(getattr(record, k), float) for k in _RECORD_ARRAYS if getattr(record, k) is not None}
+    if record.sequence is not None:
+        meta["sequence"] = record.sequence.as_json()
+        arrays.update({k: np.asarray(getattr(record.sequence, k), float) for k in _SEQUENCE_ARRAYS})
     np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
     return path
 
@@ -171,9 +179,13 @@ def load_motion_record(path) -> MotionRecord:
     with np.load(path, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
         arrays = {k: z[k] for k in _RECORD_ARRAYS if k in z.files}
+        stopped = [z[k] if k in z.files else np.zeros(0) for k in _SEQUENCE_ARRAYS]
     g = meta.pop("ideal")
-    ideal = IdealGeometry(g["kind"], np.array(g["start"]), np.array(g["goal"]),
-                          None if g["interim"] is None else np.array(g["interim"]))
+    ideal = ProgrammedPath.from_json(g) if g["kind"] == ProgrammedPath.kind else \
+        IdealGeometry(g["kind"], np.array(g["start"]), np.array(g["goal"]),
+                      None if g["interim"] is None else np.array(g["interim"]))
+    sequence = meta.pop("sequence", None)
+    meta["sequence"] = None if sequence is None else SequenceRecord.from_json(sequence, *stopped)
     names = tuple(meta.pop("joint_names"))
     for k in ("t_start", "t_end"):
         meta[k] = float("nan") if meta[k] is None else float(meta[k])
@@ -201,6 +213,8 @@ class MotionMetrics:
     setpoints: int
     joint_states: int
     peak_jerk: np.ndarray = None         # (n,) rad/s^3, planned trajectory (NaN when it has no accelerations)
+    blends: Tuple[BlendResult, ...] = ()  # of a sequence: what each blend did (viz.sequence_report)
+    stopped_duration: float = float("nan")  # s, of a sequence: the same items planned stopped at every junction
 
     @property
     def succeeded(self):
@@ -214,6 +228,12 @@ class MotionMetrics:
 
 #: Name of the TCP tracking check (Tolerances.checks, summary.json).
 TCP_TRACKING = "TCP tracking error"
+
+
+def blend_check_name(k):
+    """Name of the check of blend ``k`` (1-based) of a sequence: its largest TCP distance from the junction
+    against its radius (Tolerances.checks, summary.json)."""
+    return f"blend {k} TCP distance from its junction"
 #: Names of the bus checks that count events (Tolerances.bus_checks): none is allowed.
 BUS_FAULTS, BUS_UNDERRUNS = "faults", "setpoint underruns"
 #: Name of the bus check of the longest measured cycle period against the bus timeout.
@@ -250,7 +270,9 @@ class Tolerances:
 
     def checks(self, m: "MotionMetrics"):
         """{quantity: (value, bound, passed)} for the numbers of ``m`` that have data (NaN ones are left out)
-        and are judged for its type (the TCP tracking error only for a LIN / CIRC: :meth:`not_judged`)."""
+        and are judged for its type (the TCP tracking error only for a LIN / CIRC / sequence of them:
+        :meth:`not_judged`); a sequence's every blend: its largest TCP distance from the junction (m) within its
+        radius (relative slack planning.sequence_check.BLEND_RTOL)."""
         out = {}
         for key, value, bound in (("planned deviation", m.planned_deviation_max, self.planned_deviation),
                                   ("executed deviation", m.executed_deviation_max, self.executed_deviation),
@@ -259,6 +281,8 @@ class Tolerances:
                                   ("following error", series_max(m.following_error_max), self.following_error)):
             if np.isfinite(value):
                 out[key] = (float(value), bound, bool(value <= bound))
+        for k, b in enumerate(m.blends, start=1):
+            out[blend_check_name(k)] = (b.max_distance, b.radius, b.inside_sphere)
         if self.max_jerk is not None and m.peak_jerk is not None and np.all(np.isfinite(m.peak_jerk)):
             ratio = np.asarray(m.peak_jerk) / np.asarray(self.max_jerk)
             out["peak jerk / limit"] = (float(ratio.max()), 1.0, bool(ratio.max() <= 1.0 + JERK_LIMIT_SLACK))
@@ -333,7 +357,9 @@ def motion_metrics(model, record: MotionRecord, t_set, q_set, t_actual, q_actual
     base = dict(name=record.name, motion_type=record.motion_type, geometry=record.ideal.describe(),
                 result_code=record.result_code, result_string=record.result_string,
                 plan_error_code=record.plan_error_code, planned_duration=record.planned_duration,
-                planning_time=record.planning_time, tcp_speed=record.tcp_speed, peak_jerk=jerk)
+                planning_time=record.planning_time, tcp_speed=record.tcp_speed, peak_jerk=jerk,
+                blends=() if record.sequence is None else record.sequence.blends,
+                stopped_duration=nan if record.sequence is None else record.sequence.stopped_duration)
     if not record.executed:
         return MotionMetrics(**base, executed_duration=nan, planned_deviation_max=nan, executed_deviation_max=nan,
                              tcp_tracking_max=nan, following_error_max=np.full(n, nan), setpoints=0, joint_states=0)
@@ -446,5 +472,5 @@ def cycle_report(hardware, period, cycle, periods, deadline_misses, lost_frames,
 # --------------------------------------------------------------------------------------------- documents
 __all__ = ["IdealGeometry", "MotionRecord", "save_motion_record", "load_motion_record", "MotionMetrics", "CycleReport",
            "motion_metrics", "cycle_report", "DEADLINE_MISS_FACTOR", "result_name", "Tolerances", "tolerances_for",
-           "mark", "TCP_TRACKING", "BUS_FAULTS", "BUS_UNDERRUNS", "LONGEST_PERIOD", "LONGEST_GAP", "JERK_LIMIT_SLACK",
+           "mark", "TCP_TRACKING", "blend_check_name", "BUS_FAULTS", "BUS_UNDERRUNS", "LONGEST_PERIOD", "LONGEST_GAP", "JERK_LIMIT_SLACK",
            "PLAN_NAMES"]

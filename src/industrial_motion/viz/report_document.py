@@ -13,7 +13,9 @@ import numpy as np
 
 from industrial_motion.viz.report import (BUS_FAULTS, BUS_UNDERRUNS, DEADLINE_MISS_FACTOR, JERK_LIMIT_SLACK,
                                           LONGEST_GAP, LONGEST_PERIOD, PLAN_NAMES, RAD_TO_DEG, TCP_TRACKING,
-                                          CycleReport, MotionMetrics, Tolerances, mark, result_name)
+                                          CycleReport, MotionMetrics, Tolerances, blend_check_name, mark,
+                                          result_name)
+from industrial_motion.viz.sequence_report import cycle_time_saving
 
 
 def _um(x):
@@ -79,6 +81,65 @@ def _motion_rows(metrics: Sequence[MotionMetrics], tolerances=None):
     return header, rows
 
 
+def _percent(x):
+    return "n/a" if not np.isfinite(x) else f"{x * 100:.1f} %"
+
+
+@dataclass(frozen=True)
+class _SequenceSection:
+    """What the report shows of one blended sequence: a heading, lines (durations) and the blends table."""
+
+    heading: str
+    lines: tuple
+    blends: tuple           # (header, rows)
+
+
+def _sequence_sections(metrics: Sequence[MotionMetrics], tolerances: Tolerances):
+    """A :class:`_SequenceSection` per motion with blends: planned blended vs stopped duration (the saving),
+    executed duration; per blend its radius, largest TCP distance from the junction (PASS / FAIL within the
+    radius), slowest TCP speed against the programmed speed (shown, not judged)."""
+    out = []
+    for m in metrics:
+        if not m.blends and not np.isfinite(m.stopped_duration):
+            continue
+        saved, fraction = cycle_time_saving(m.planned_duration, m.stopped_duration)
+        lines = (f"Planned duration blended {_s(m.planned_duration)} s vs stopped at every junction "
+                 f"{_s(m.stopped_duration)} s (the same items with every blend_radius 0, planned, not executed): "
+                 f"the blends save {_s(saved)} s ({_percent(fraction)}) of the cycle time; executed blended "
+                 f"{_s(m.executed_duration)} s.",
+                 "Each blend's largest TCP distance from its junction is judged against its radius; its slowest "
+                 "TCP speed against the programmed speed is shown, not judged (curvature and the joint limits "
+                 "slow a blend). Outside the blend spheres the sequence is judged like a LIN (planned and executed "
+                 "deviation from the programmed LIN / CIRC, TCP tracking error).")
+        checks = tolerances.checks(m)
+        rows = []
+        for k, b in enumerate(m.blends, start=1):
+            _, _, ok = checks.get(blend_check_name(k), (None, None, b.inside_sphere))
+            rows.append([str(k), f"{b.radius * 1e3:.1f}", f"{b.max_distance * 1e3:.3f}", f"{b.distance_ratio:.4f}",
+                         mark(ok), f"{b.min_speed * 1e3:.1f}",
+                         "n/a" if not np.isfinite(b.programmed_speed) else f"{b.programmed_speed * 1e3:.1f}",
+                         "n/a" if not np.isfinite(b.speed_ratio) else f"{b.speed_ratio:.3f}"])
+        header = ["blend", "radius [mm]", "max TCP distance from the junction [mm]", "distance / radius", "check",
+                  "min TCP speed [mm/s]", "programmed [mm/s]", "min / programmed"]
+        out.append(_SequenceSection(f"Blended sequence: {m.name} ({m.geometry})", lines, (header, rows)))
+    return tuple(out)
+
+
+def _sequence_json(m: MotionMetrics):
+    """summary.json ``sequence`` entry of a motion with blends (SI: s, m, m/s; None = n/a), else None."""
+    if not m.blends and not np.isfinite(m.stopped_duration):
+        return None
+    saved, fraction = cycle_time_saving(m.planned_duration, m.stopped_duration)
+    return {"planned_duration_blended": _json_number(m.planned_duration),
+            "planned_duration_stopped": _json_number(m.stopped_duration),
+            "cycle_time_saved": _json_number(saved), "cycle_time_saved_fraction": _json_number(fraction),
+            "blends": [{"radius": _json_number(b.radius), "max_distance": _json_number(b.max_distance),
+                        "distance_ratio": _json_number(b.distance_ratio), "min_speed": _json_number(b.min_speed),
+                        "programmed_speed": _json_number(b.programmed_speed),
+                        "speed_ratio": _json_number(b.speed_ratio), "inside_sphere": b.inside_sphere}
+                       for b in m.blends]}
+
+
 def _tolerance_rows(t: Tolerances, joint_names=None):
     jerk = "none" if t.max_jerk is None else " / ".join(f"{j:.1f}" for j in t.max_jerk) + " rad/s³" + (
         f" ({' / '.join(joint_names)})" if joint_names else "")
@@ -132,7 +193,8 @@ def _json_checks(checks):
 def motion_summary(m: MotionMetrics, tolerances: Tolerances):
     """summary.json entry of one motion: its numbers (SI: m, rad, s; None = n/a); ``checks``, the checks
     applied to it with their pass/fail; ``not_judged``, the numbers shown but not judged for its type;
-    ``passed``, SUCCESSFUL and every check passed."""
+    ``passed``, SUCCESSFUL and every check passed; ``sequence``, of a blended sequence its durations blended vs
+    stopped and its blends (else None)."""
     return {"name": m.name, "motion_type": m.motion_type, "result_code": m.result_code,
             "result": result_name(m.result_code), "plan_error_code": m.plan_error_code,
             "planned_duration": _json_number(m.planned_duration),
@@ -143,7 +205,7 @@ def motion_summary(m: MotionMetrics, tolerances: Tolerances):
             "following_error_max": [_json_number(e) for e in m.following_error_max],
             "peak_jerk": [_json_number(j) for j in m.peak_jerk],
             "checks": _json_checks(tolerances.checks(m)), "not_judged": list(tolerances.not_judged(m)),
-            "passed": tolerances.passed(m)}
+            "passed": tolerances.passed(m), "sequence": _sequence_json(m)}
 
 
 def cycle_summary(c: CycleReport, tolerances: Tolerances):
@@ -207,6 +269,7 @@ class _ReportContent:
     all_ok: bool
     motions: tuple
     notes: tuple            # paragraphs under the motions table
+    sequences: tuple        # _SequenceSection of each blended sequence
     tolerances: tuple
     bus_verdict: str        # verdict_text of the bus checks
     cycles: tuple
@@ -234,7 +297,7 @@ def _report_content(metrics, cycles, title, facts, joint_names, skipped, toleran
     return _ReportContent(
         title=title, facts=tuple(facts), summary=summary,
         all_ok=ok == len(metrics) and not skipped and tolerances.bus_passed(cycles),
-        motions=(header, rows), notes=footnotes + (explanation,),
+        motions=(header, rows), notes=footnotes + (explanation,), sequences=_sequence_sections(metrics, tolerances),
         tolerances=(["quantity", "bound"], _tolerance_rows(tolerances, joint_names)),
         bus_verdict=bus_verdict,
         cycles=(["quantity", "value"], _cycle_rows(cycles)))
@@ -247,6 +310,9 @@ def _markdown(c: _ReportContent, images, directory):
     md += [f"- **result**: {c.summary}", "", "## Motions", "", _md_table(*c.motions), ""]
     for paragraph in c.notes:
         md += [paragraph, ""]
+    for section in c.sequences:
+        md += [f"## {section.heading}", ""] + [x for line in section.lines for x in (line, "")]
+        md += [_md_table(*section.blends), ""]
     md += ["## Tolerances", "", _md_table(*c.tolerances), "",
            f"## Bus cycle: {c.bus_verdict}", "", _md_table(*c.cycles), "",
            "## Figures", ""]
@@ -274,7 +340,11 @@ def _html(c: _ReportContent, images):
     cls = "" if c.all_ok else " class='fail'"
     bus_cls = "" if c.bus_verdict == mark(True) else " class='fail'"
     parts += [f"<li{cls}><b>result</b>: {esc(c.summary)}</li></ul>", "<h2>Motions</h2>", _html_table(*c.motions),
-              *(f"<p>{esc(paragraph)}</p>" for paragraph in c.notes), "<h2>Tolerances</h2>",
+              *(f"<p>{esc(paragraph)}</p>" for paragraph in c.notes),
+              *(part for section in c.sequences for part in
+                [f"<h2>{esc(section.heading)}</h2>", *(f"<p>{esc(x)}</p>" for x in section.lines),
+                 _html_table(*section.blends)]),
+              "<h2>Tolerances</h2>",
               _html_table(*c.tolerances), f"<h2{bus_cls}>Bus cycle: {esc(c.bus_verdict)}</h2>",
               _html_table(*c.cycles),
               "<h2>Figures</h2>"]

@@ -2,7 +2,8 @@
 (the same arrays the report's numbers are the maxima of), plus the per-motion snapshots.
 
 :func:`run_figures` writes into ``plot_dir``: joint_tracking.png (paper Fig. 8a), tcp_path.png
-(Fig. 8b), interpolation_comparison.png (the smoothness claim of §III), tracking_error.png and
+(Fig. 8b), interpolation_comparison.png (the smoothness claim of §III), tracking_error.png,
+sequence_speed.png (a blended sequence's TCP speed, blended vs stopped at every junction) and
 cycle_histogram.png; :func:`run_snapshots` one PNG per motion into ``snapshot_dir``.
 """
 from __future__ import annotations
@@ -48,6 +49,29 @@ def _interpolation_figure(model, record, knot_spacing, tolerances, path):
     return caption, path
 
 
+#: Caption (and title) of the figure of a blended sequence.
+SEQUENCE_SPEED_CAPTION = "TCP speed along the sequence: blended vs stopped at every junction"
+
+
+def _sequence_figures(model, records, series, plot_dir):
+    """[(caption, png)] of :data:`SEQUENCE_SPEED_CAPTION` for each planned sequence: sequence_speed.png (then
+    sequence_speed_2.png, ...)."""
+    from industrial_motion.viz.sequence_plot import plot_sequence_speeds
+    from industrial_motion.viz.sequence_report import sequence_speeds
+
+    images = []
+    for r, s in zip(records, series):
+        if r.sequence is None or len(r.planned_times) < 2:
+            continue
+        speeds = sequence_speeds(model, r, s)
+        name = "sequence_speed.png" if not images else f"sequence_speed_{len(images) + 1}.png"
+        measured = "and measured on the executed run " if len(speeds.t_measured) else ""
+        caption = (f"{SEQUENCE_SPEED_CAPTION} ({r.name}: planned blended {speeds.t_blended[-1]:.2f} s {measured}"
+                   f"vs planned stopped {speeds.t_stopped[-1]:.2f} s; blends shaded)")
+        images.append((caption, plot_sequence_speeds(speeds, os.path.join(plot_dir, name))))
+    return images
+
+
 def run_figures(model, records, series, cycles, plot_dir, tolerances, knot_spacing=0.15):
     """Write the run's plots; returns [(caption, png path)].
 
@@ -66,7 +90,7 @@ def run_figures(model, records, series, cycles, plot_dir, tolerances, knot_spaci
         images.append(("Joint angles, set vs. actual, each motion in its own time (paper Fig. 8a)",
                        plots.plot_joint_tracking(shown, os.path.join(plot_dir, "joint_tracking.png"), names,
                                                  tolerance=tolerances.following_error)))
-        cart = [(r, s) for r, s in zip(records, series) if s.has_samples and r.ideal.kind != "none"]
+        cart = [(r, s) for r, s in zip(records, series) if s.has_samples and r.ideal.kind in ("line", "arc")]
         if cart:
             ideal = [(f"ideal {r.ideal.kind} ({r.name})", r.ideal.polyline()) for r, _ in cart]
             images.append(("TCP path of the LIN and CIRC: ideal, set, actual; deviation magnified (paper Fig. 8b)",
@@ -76,6 +100,7 @@ def run_figures(model, records, series, cycles, plot_dir, tolerances, knot_spaci
         images.append(("Tracking error: joint following error and TCP tracking error, per motion",
                        plots.plot_tracking_error(shown, os.path.join(plot_dir, "tracking_error.png"), names,
                                                  tolerances.following_error, tolerances.executed_deviation)))
+    images += _sequence_figures(model, records, series, plot_dir)
     planned = [r for r in records if r.planned_accelerations is not None and len(r.planned_times) > 3]
     comparison = next((r for r in planned if r.motion_type == "CIRC"), None) or \
         next((r for r in planned if r.motion_type == "LIN"), None) or (planned[0] if planned else None)

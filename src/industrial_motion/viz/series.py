@@ -23,11 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from industrial_motion.model.kinematics import fk_batch
+from industrial_motion.viz.sequence_report import SEQUENCE
 
 #: Motion types whose TCP path is their contract: judged by the TCP tracking error (and the deviation
-#: from their ideal line / arc). A PTP's contract is its joint path (the following error); its TCP lags
-#: the set TCP by the servo lag at speed, several mm on any position-loop drive.
-CARTESIAN_MOTION_TYPES = ("LIN", "CIRC")
+#: from their ideal line / arc; a sequence of LIN / CIRC items outside its blend spheres). A PTP's contract
+#: is its joint path (the following error); its TCP lags the set TCP by the servo lag at speed, several mm
+#: on any position-loop drive.
+CARTESIAN_MOTION_TYPES = ("LIN", "CIRC", SEQUENCE)
 
 
 @dataclass(frozen=True)
