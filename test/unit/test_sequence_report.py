@@ -166,7 +166,7 @@ def _plan(model, duration, stroke, delay=0.0, period=0.001):
     return t, q, qd
 
 
-def _sequence_record(model, t_start=100.0, delay=0.25):
+def _sequence_record(model, t_start=100.0, delay=0.4):
     """A 'sequence' of one joint-1 stroke, its stopped plan 0.2 s longer; the run sends the goal at ``t_start``
     and the setpoints start moving ``delay`` s later (the measured positions are the setpoints)."""
     t, q, qd = _plan(model, 1.0, 0.3)
@@ -190,10 +190,11 @@ def test_the_speed_figure_inputs_line_up_the_measured_run_with_the_plan(model):
     oracle = np.r_[0.0, np.linalg.norm(tcp[2:] - tcp[:-2], axis=1) / 0.002, 0.0]   # central differences of FK
     np.testing.assert_allclose(speeds.speed_blended, oracle, atol=2e-4)
     assert speeds.t_stopped[-1] == pytest.approx(1.2)
-    # the measured run starts 0.25 s after the goal: shifted onto the plan, its peak is the plan's at 0.5 s
+    # the measured run starts 0.4 s after the goal: shifted onto the plan, its peak is the plan's at 0.5 s
     assert speeds.t_measured[np.argmax(speeds.speed_measured)] == pytest.approx(0.5, abs=0.005)
+    assert speeds.t_measured[0] >= -0.25 and speeds.t_measured[-1] <= 1.25      # not all the 0.4 s wait before it
     np.testing.assert_allclose(np.interp(speeds.t_measured, record.planned_times, oracle)[5:-5],
-                               speeds.speed_measured[5:-5], atol=2e-3 * oracle.max())
+                               speeds.speed_measured[5:-5], atol=5e-3 * oracle.max())   # differences over 8 ms
     inside = np.flatnonzero(np.linalg.norm(tcp - record.ideal.junctions[0], axis=1) < 0.01)
     assert speeds.spans == ((record.planned_times[inside[0]], record.planned_times[inside[-1]]),)
     assert speeds.programmed_speed == 0.1
@@ -238,3 +239,38 @@ def test_the_sequence_is_judged_like_a_lin_and_each_blend_within_its_radius(mode
 def test_cycle_time_saving_is_stopped_minus_blended():
     assert cycle_time_saving(5.0, 6.0) == (pytest.approx(1.0), pytest.approx(1 / 6))
     assert all(np.isnan(cycle_time_saving(5.0, float("nan"))))
+
+
+def test_the_figure_draws_the_measured_speed_in_mm_per_s_and_names_bad_arrays(model, tmp_path):
+    from industrial_motion.viz.sequence_plot import plot_sequence_speeds, sequence_speed_figure
+
+    record, t_run, q_run = _sequence_record(model)
+    speeds = sequence_speeds(model, record, motion_series(model, record, "SUCCESSFUL", t_run, q_run, t_run, q_run))
+    fig = sequence_speed_figure(speeds.t_blended, speeds.speed_blended, speeds.t_stopped, speeds.speed_stopped,
+                                speeds.spans, speeds.programmed_speed, t_measured=speeds.t_measured,
+                                speed_measured=speeds.speed_measured)
+    lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
+    t, v = lines["blended, measured"].get_data()
+    np.testing.assert_allclose(v, speeds.speed_measured * 1e3)
+    np.testing.assert_allclose(lines["programmed speed"].get_ydata(), 100.0)
+    assert len(fig.axes[0].patches) == 1                                  # the one blend, shaded
+    with pytest.raises(InvalidInput, match="speed_measured"):
+        sequence_speed_figure(speeds.t_blended, speeds.speed_blended, speeds.t_stopped, speeds.speed_stopped,
+                              t_measured=speeds.t_measured, speed_measured=speeds.speed_measured[:-1])
+    png = plot_sequence_speeds(speeds, str(tmp_path / "sequence_speed.png"))
+    assert (tmp_path / "sequence_speed.png").stat().st_size > 10000 and png.endswith("sequence_speed.png")
+
+
+def test_blend_spans_from_the_junction_spheres_are_the_planner_s_blend_pieces(model):
+    from industrial_motion.planning.collision import CollisionScene
+    from industrial_motion.planning.sequence import SequencePlanner
+    from industrial_motion.viz import sequence_plot
+
+    with open(f"{config_dir()}/programs/rectangle_circ.yaml") as f:
+        items = program_items(yaml.safe_load(f), model)
+    plan = SequencePlanner(model, CollisionScene(model)).plan(items)
+    path = programmed_path(model, items)
+    spans = blend_spans(plan.trajectory.times, plan.tcp_poses[:, :3, 3], path.junctions, path.radii)
+    pieces = sequence_plot.blend_spans(plan)                     # from the planner's piece of each sample
+    assert len(spans) == len(pieces) == 3
+    np.testing.assert_allclose(spans, pieces, atol=0.0021)      # s: a sample or two at each sphere's boundary

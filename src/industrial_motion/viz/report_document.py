@@ -15,6 +15,7 @@ from industrial_motion.viz.report import (BUS_FAULTS, BUS_UNDERRUNS, DEADLINE_MI
                                           LONGEST_GAP, LONGEST_PERIOD, PLAN_NAMES, RAD_TO_DEG, TCP_TRACKING,
                                           CycleReport, MotionMetrics, Tolerances, blend_check_name, mark,
                                           result_name)
+from industrial_motion.planning.sequence_check import BLEND_RTOL
 from industrial_motion.viz.sequence_report import cycle_time_saving
 
 
@@ -148,6 +149,10 @@ def _tolerance_rows(t: Tolerances, joint_names=None):
             ("planned deviation from the ideal line / arc (planner tolerance)", f"{t.planned_deviation * 1e6:.1f} µm"),
             ("executed deviation from the ideal line / arc and TCP tracking error of LIN / CIRC (demo acceptance; "
              "a PTP is judged by its joint following error)", f"{t.executed_deviation * 1e3:.1f} mm"),
+            ("blended sequence of LIN / CIRC: judged like a LIN outside its blend spheres (the deviations from "
+             "the programmed line / arc, TCP tracking error); each blend's largest TCP distance from its junction "
+             "(the planner's, on its samples)",
+             f"the blend radius (+{BLEND_RTOL:g} relative); its slowest TCP speed: shown, not judged"),
             (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for finite differences)", jerk),
             ("bus: faults (bus or drive) and setpoint underruns", "0"),
             ("bus: longest cycle period and longest gap without valid process data (hardware/status) "
