@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
 <!-- The paper's experiment end to end (§V, Fig. 8): the whole stack (bringup.launch), a rosbag of the
      set and actual values, optionally rviz (with the snapshot node, which publishes the scene and the
-     executed path for it), and the demo node that runs PTP (around the box) -> LIN -> CIRC -> PTP home.
+     executed path for it), and the demo node that runs PTP (around the box) -> LIN -> CIRC -> PTP to the
+     program's start -> the blended sequence (config/programs/rectangle_circ.yaml) -> PTP home.
      Nothing renders while the robot moves: scripts/demo_report draws the snapshots after the run.
      The demo node is required: when it has run every motion the launch shuts down (rosbag gets SIGINT
      and closes the bag).
@@ -13,7 +14,8 @@
   <arg name="results_dir"/>
   <arg name="rviz" default="false"/>
   <arg name="record" default="true"/>
-  <arg name="tcp_speed" default="0.10"/>          <!-- m/s, LIN and CIRC -->
+  <arg name="tcp_speed" default="0.10"/>          <!-- m/s, LIN, CIRC and the sequence's LIN / CIRC -->
+  <arg name="program_file" default="$(find industrial_motion)/config/programs/rectangle_circ.yaml"/>  <!-- the blended sequence; "" for none -->
   <arg name="scene_file" default="$(find industrial_motion)/config/scene.yaml"/>
   <!-- hardware:=ethercat: the master's NIC and (ethercat_virtual:=true) the veth peer the virtual drives
        use; the launch creates and removes the pair. For real drives: ethercat_virtual:=false
@@ -52,5 +54,6 @@
     <param name="results_dir" value="$(arg results_dir)"/>
     <param name="scene_file" value="$(arg scene_file)"/>
     <param name="tcp_speed" value="$(arg tcp_speed)"/>
+    <param name="program_file" value="$(arg program_file)"/>
   </node>
 </launch>

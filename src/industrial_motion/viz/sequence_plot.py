@@ -46,7 +46,7 @@ def sequence_speed_figure(t_blended, speed_blended, t_stopped, speed_stopped, sp
     if measured:
         t_m, v_m = _array("t_measured", t_measured, 1), _array("speed_measured", speed_measured, 1)
         _same_length("t_measured", t_m, "speed_measured", v_m)
-    fig = _figure(8.0, 3.6)
+    fig = _figure(8.0, 3.9)
     ax = fig.add_subplot(1, 1, 1)
     for k, (a, b) in enumerate(spans):
         ax.axvspan(a, b, color=BLEND_COLOR, alpha=0.6, lw=0, label="blend" if k == 0 else None)
@@ -60,7 +60,7 @@ def sequence_speed_figure(t_blended, speed_blended, t_stopped, speed_stopped, sp
     ax.set_ylabel("TCP speed [mm/s]")
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="lower center")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=5)   # below: clear of the dips
     fig.tight_layout()
     return fig
 
