@@ -115,3 +115,20 @@ def test_every_option_has_help_text():
     for name, p in [("move", top)] + [(f"move {k}", v) for k, v in subs.items()]:
         for action in p._actions:
             assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+
+
+def test_each_blend_line_gives_the_distance_from_the_junction_and_the_speed_against_the_programmed():
+    from types import SimpleNamespace
+
+    from industrial_motion.ros.move_run import blend_lines
+
+    res = SimpleNamespace(blend_max_distance=[0.01995, 0.0198], blend_radius=[0.02, 0.02],
+                          blend_min_tcp_speed=[0.066, 0.25], blend_programmed_tcp_speed=[0.2, float("nan")])
+    assert blend_lines(res) == [
+        "blend 1: radius 20.0 mm, TCP at most 19.95 mm from the junction, slowest TCP speed 0.066 m/s "
+        "(33% of the programmed 0.200 m/s)",
+        "blend 2: radius 20.0 mm, TCP at most 19.80 mm from the junction, slowest TCP speed 0.250 m/s"]   # next to a PTP
+    older = SimpleNamespace(blend_max_distance=[0.01], blend_radius=[0.02], blend_min_tcp_speed=[0.1],
+                            blend_programmed_tcp_speed=[])   # an answer without programmed speeds
+    assert blend_lines(older) == ["blend 1: radius 20.0 mm, TCP at most 10.00 mm from the junction, slowest TCP "
+                                  "speed 0.100 m/s"]

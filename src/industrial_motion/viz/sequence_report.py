@@ -52,14 +52,13 @@ def sequence_motion_type(item_types):
 def arc_distance(arc, points):
     """Distance (M,) m of ``points`` (M, 3) from the arc (a planning.cartesian.CircularArc) itself: the radial
     and plane offset where the point's central angle lies on the arc, else the distance to the nearer end."""
-    rel = np.atleast_2d(points) - arc.centre
+    p = np.atleast_2d(np.asarray(points, float))
     frame = arc.base_T_arc[:3, :3]
-    x, y, z = rel @ frame[:, 0], rel @ frame[:, 1], rel @ frame[:, 2]
-    phi = np.mod(np.arctan2(z, x), 2.0 * np.pi)
+    x, y, z = ((p - arc.centre) @ frame).T          # in the arc frame: x1 at the start, y1 the plane normal
+    phi = np.mod(np.arctan2(z, x), 2.0 * np.pi)      # central angle from the start, in the sweep's sense
     on_arc = np.hypot(y, np.hypot(x, z) - arc.radius)
-    ends = arc.position_at(np.array([0.0, 1.0]))
-    to_end = np.minimum(np.linalg.norm(rel + arc.centre - ends[0], axis=1),
-                        np.linalg.norm(rel + arc.centre - ends[1], axis=1))
+    start, goal = arc.position_at(np.array([0.0, 1.0]))
+    to_end = np.minimum(np.linalg.norm(p - start, axis=1), np.linalg.norm(p - goal, axis=1))
     return np.where(phi <= arc.angle, on_arc, to_end)
 
 
