@@ -248,8 +248,8 @@ def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, 
             break
         lam = np.ones(t.shape[0])
         lam[fast] = (1.0 - LIMIT_CHECK_RTOL) / speed[fast]
-        lam[steep] = np.minimum(lam[steep], np.minimum((1.0 - ROUND_MARGIN) / np.maximum(acc, jerk)[steep],
-                                                       1.0 - ROUND_STEP))
+        need = np.sqrt(np.maximum(np.maximum(acc, jerk), 0.0))
+        lam[steep] = np.minimum(lam[steep], np.minimum((1.0 - ROUND_MARGIN) / need[steep], 1.0 - ROUND_STEP))
         intervals = window_intervals(traj, t[over], solution.grid)
         per_sample = np.repeat(lam[over], _window_counts(traj, t[over], solution.grid))
         factor = np.ones(grid.shape[0] - 1)
