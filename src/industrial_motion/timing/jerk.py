@@ -239,8 +239,12 @@ def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, 
         traj = SmoothedPathTrajectory(path, solution, window)
         t, speed, acc, jerk = limit_ratios(traj, constraints, max_jerk, ROUND_PERIOD)
         # each kind of limit scales with a tightening λ of the intervals the window drew from as
-        # speed λ, acceleration λ..λ², jerk λ..λ³: λ = 1 / ratio. Accelerations and jerks get a
-        # margin and at least ROUND_STEP; speeds (a cruise at a limit stays one) exactly what they need
+        # speed λ, acceleration λ..λ², jerk λ..λ³. Speeds (a cruise at a limit stays one) get exactly
+        # λ = 1 / ratio; accelerations and jerks λ = 1 / √ratio with a margin and at least ROUND_STEP.
+        # 1 / ratio, exact for the λ-terms, over-tightened the curvature terms (q″ṡ², q‴ṡ³) of sharp
+        # blends by up to the ratio itself (a jerk ratio of 2142 in one round: a 2.9 s sequence took
+        # 94 s); 1 / ∛ratio under-tightened the λ-terms and left them to the final uniform stretch
+        # (6.8x the acceleration-only duration on a random path); √ measured best on both benches
         fast = speed > 1.0 + LIMIT_CHECK_RTOL
         steep = np.maximum(acc, jerk) > 1.0 - ROUND_MARGIN
         over = fast | steep
