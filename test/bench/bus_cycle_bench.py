@@ -28,7 +28,7 @@ from industrial_motion.ethercat.faults import FaultCause
 from industrial_motion.hardware.interface import SetpointChunkData
 from industrial_motion.hardware.process import HardwareProcess, default_cpu
 from industrial_motion.ethercat.virtual import veth
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess
 from industrial_motion.model.robot import load_robot_by_name
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

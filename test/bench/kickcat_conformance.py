@@ -32,7 +32,7 @@ import kickcat  # noqa: E402
 from ethercat_frames import ETH_P_ECAT, LRD, LWR, PACKET_OUTGOING, parse  # noqa: E402
 
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess  # noqa: E402
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess  # noqa: E402
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions  # noqa: E402
 
 RX = struct.Struct("<HiB")  # controlword, target position, mode of operation (RxPDO 0x1600)

@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.join(REPO, "src"))
 import pysoem  # noqa: E402
 
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess  # noqa: E402
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess  # noqa: E402
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions  # noqa: E402
 
 RX = struct.Struct("<HiB")

@@ -16,7 +16,7 @@ from ethercat_frames import (APRD, APRW, APWR, ARMW, BRD, BRW, BWR, COMMAND_NAME
                              LRW, LWR, RawMaster)
 from event_wait import wait_for
 from veth_pair import veth_pair
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions
 from industrial_motion.ethercat.virtual.objects import SM0_MAILBOX_OUT_START, SM1_MAILBOX_IN_START, MAILBOX_SIZE, \
     SM2_OUTPUTS_START, SM3_INPUTS_START

@@ -21,7 +21,8 @@ from industrial_motion.ethercat.bringup import BringUpError, SlaveMismatch  # no
 from industrial_motion.ethercat.faults import FaultCause  # noqa: E402
 from industrial_motion.ethercat.master import EthercatMaster  # noqa: E402
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
-from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess  # noqa: E402
+from industrial_motion.ethercat.virtual.bus import FaultKind  # noqa: E402
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess  # noqa: E402
 
 pytestmark = [pytest.mark.root, pytest.mark.skipif(os.geteuid() != 0, reason="needs root for veth and raw sockets")]
 

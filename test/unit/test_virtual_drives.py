@@ -13,7 +13,8 @@ import pytest
 
 pysoem = pytest.importorskip("pysoem")
 
-from industrial_motion.ethercat.virtual.bus import FaultKind, VirtualBusProcess  # noqa: E402
+from industrial_motion.ethercat.virtual.bus import FaultKind  # noqa: E402
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess  # noqa: E402
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions  # noqa: E402
 from industrial_motion.ethercat.virtual.coe import SdoAbortCode  # noqa: E402
 from industrial_motion.ethercat.virtual.objects import (  # noqa: E402

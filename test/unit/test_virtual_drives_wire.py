@@ -11,7 +11,7 @@ import time
 import pytest
 
 from ethercat_frames import APRD, APWR, ARMW, BRD, ETH_P_ECAT, FPRD, FPRW, SRC_MAC, datagram, frame, parse
-from industrial_motion.ethercat.virtual.bus import VirtualBusProcess
+from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess
 from industrial_motion.ethercat.virtual.config import load_drive_descriptions
 from veth_pair import veth_pair
 

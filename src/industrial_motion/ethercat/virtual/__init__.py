@@ -11,7 +11,8 @@ loop, fault injection, the bus in its own process), :mod:`.config` (``config/vir
 Typical use (as root)::
 
     from industrial_motion.ethercat.virtual import veth
-    from industrial_motion.ethercat.virtual.bus import VirtualBusProcess, FaultKind
+    from industrial_motion.ethercat.virtual.bus import FaultKind
+    from industrial_motion.ethercat.virtual.bus_process import VirtualBusProcess
     pair = veth.create("vdrv0m", "vdrv0s")
     bus = VirtualBusProcess.from_config("config/virtual_drives.yaml", "vdrv0s").start()
     # ... pysoem.Master().open("vdrv0m") ...
