@@ -132,3 +132,32 @@ def test_the_master_s_modules_keep_their_seams(module):
         tops = {m.split(".")[0] for m, _ in imports}
         assert not tops & CYCLE_FORBIDDEN, f"the cycle step must stay pure: imports {sorted(tops & CYCLE_FORBIDDEN)}"
 
+
+
+#: Longest module and function of the core (issue "the house": one module, one job; short functions).
+MAX_MODULE_LINES = 600
+MAX_FUNCTION_LINES = 60
+
+
+def _sources():
+    for folder, _, files in os.walk(PACKAGE_DIR):
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                yield os.path.relpath(path, PACKAGE_DIR), open(path).read()
+
+
+def test_no_module_of_the_core_is_longer_than_600_lines():
+    long = {rel: text.count("\n") for rel, text in _sources() if text.count("\n") > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them at a seam): {long}"
+
+
+def test_no_function_of_the_core_is_longer_than_60_lines():
+    long = []
+    for rel, text in _sources():
+        for node in ast.walk(ast.parse(text, rel)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{rel}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {long}"
