@@ -31,7 +31,7 @@ import numpy as np
 from industrial_motion.ethercat.config import DEFAULT_BUS_TIMEOUT
 from industrial_motion.planning.cartesian import LineSegment, circle_through
 from industrial_motion.errors import FollowJointTrajectoryErrorCode, InvalidInput, MoveItErrorCode
-from industrial_motion.viz.sequence_report import BlendResult, ProgrammedPath, SequenceRecord
+from industrial_motion.viz.sequence_report import BlendResult, PathSegment, ProgrammedPath, SequenceRecord
 from industrial_motion.viz.series import CARTESIAN_MOTION_TYPES, motion_series, series_max
 
 IDEAL_POLYLINE_POINTS = 2000    # points of the drawn ideal arc: chord error R (1 - cos(θ / 2 / 1999)), 0.02 µm at R = 0.1 m, θ = π
@@ -52,26 +52,11 @@ def result_name(code):
 
 
 @dataclass(frozen=True)
-class IdealGeometry:
-    """Commanded Cartesian geometry of a motion.
-
-    Attributes
-    ----------
-    kind : "line", "arc" or "none" (PTP: joint-space motion, no Cartesian shape)
-    start, goal : (3,) m, TCP positions at the start and the goal
-    interim : (3,) m, the CIRC interim point (arc only)
+class IdealGeometry(PathSegment):
+    """Commanded Cartesian geometry of a single motion: the fields and checks of
+    :class:`~industrial_motion.viz.sequence_report.PathSegment` (``kind`` "line", "arc" or "none";
+    ``start``, ``goal``, ``interim`` (3,) m), measured against the whole line / circle of the motion.
     """
-
-    kind: str
-    start: np.ndarray
-    goal: np.ndarray
-    interim: Optional[np.ndarray] = None
-
-    def __post_init__(self):
-        if self.kind not in ("line", "arc", "none"):
-            raise InvalidInput(f"IdealGeometry.kind={self.kind!r}, must be 'line', 'arc' or 'none'")
-        if self.kind == "arc" and self.interim is None:
-            raise InvalidInput("IdealGeometry.kind='arc' needs the interim point")
 
     def curve(self):
         """The LineSegment / CircularArc of industrial_motion.planning.cartesian (None for 'none')."""

@@ -73,10 +73,11 @@ class PathSegment:
     interim: Optional[np.ndarray] = None
 
     def __post_init__(self):
+        name = type(self).__name__
         if self.kind not in ("line", "arc", "none"):
-            raise InvalidInput(f"PathSegment.kind={self.kind!r}, must be 'line', 'arc' or 'none'")
+            raise InvalidInput(f"{name}.kind={self.kind!r}, must be 'line', 'arc' or 'none'")
         if self.kind == "arc" and self.interim is None:
-            raise InvalidInput("PathSegment.kind='arc' needs the interim point")
+            raise InvalidInput(f"{name}.kind='arc' needs the interim point")
 
     def distance(self, points):
         """(M,) m distance of ``points`` (M, 3) from the line segment / arc (NaN for 'none')."""
