@@ -15,6 +15,7 @@ joint-space segment start → goal (a quintic moves every joint in proportion), 
 Run: ``source deps/env.sh && python3 test/bench/stop_override_bench.py [cases]``   (default 1000)
 """
 import collections
+import os
 import sys
 import time
 
@@ -26,6 +27,9 @@ from industrial_motion.execution.executor import TrajectoryExecutor
 from industrial_motion.execution.goal import GoalPoint, TrajectoryGoal
 from industrial_motion.model.kinematics import fk_batch
 from industrial_motion.model.robot import load_robot, robot_paths
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "unit"))
+from fixtures import played_stream  # noqa: E402
 
 PERIOD = 1e-3  # s, bus period
 CASES = 1000
@@ -55,19 +59,6 @@ def random_motion(rng, limits):
     delta = room * rng.uniform(0.3, 0.98, q0.shape[0]) * np.where(rng.random(q0.shape[0]) < 0.5, -1.0, 1.0)
     delta = np.clip(q0 + delta, lo, hi) - q0
     return q0, delta, duration
-
-
-def played_stream(chunks):
-    """Positions, velocities, accelerations by cycle under the bridge rule (a chunk replaces every
-    row from its first cycle on): an independent dict, not the hardware's SetpointBuffer."""
-    stream = {}
-    for rows in chunks:
-        for c in [c for c in stream if c >= rows.first_cycle]:
-            del stream[c]
-        for i in range(rows.positions.shape[0]):
-            stream[rows.first_cycle + i] = rows.positions[i], rows.velocities[i], rows.accelerations[i]
-    cycles = sorted(stream)
-    return tuple(np.array([stream[c][i] for c in cycles]) for i in range(3))
 
 
 def tcp_off_path_mm(model, positions, q0, delta):

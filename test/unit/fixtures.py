@@ -37,3 +37,18 @@ def irb120_circ(model, max_step=MAX_STEP):
     q0 = solve_ik(model, start, CIRC_ORIENTATION_SEED)
     arc = arc_waypoints(start, centre=CIRC_CENTRE, axis=np.array([0, 0, -1.0]), angle=np.pi, max_step=max_step)
     return joint_path(model, arc, q0), start
+
+
+def played_stream(chunks):
+    """Positions, velocities, accelerations (arrays by increasing cycle) that the hardware plays from
+    executor chunks (SetpointRows) under the bridge rule, a chunk replaces every row from its first
+    cycle on: an independent dict, not the hardware's SetpointBuffer (the oracle of the stop tests and
+    test/bench/stop_override_bench.py)."""
+    stream = {}
+    for rows in chunks:
+        for c in [c for c in stream if c >= rows.first_cycle]:
+            del stream[c]
+        for i in range(rows.positions.shape[0]):
+            stream[rows.first_cycle + i] = rows.positions[i], rows.velocities[i], rows.accelerations[i]
+    cycles = sorted(stream)
+    return tuple(np.array([stream[c][i] for c in cycles]) for i in range(3))

@@ -14,6 +14,8 @@ from industrial_motion.execution.goal import GoalPoint, TrajectoryGoal
 from industrial_motion.execution.stop import ScalingProfile
 from industrial_motion.model.limits import JointLimits
 
+from fixtures import played_stream
+
 NAMES = ("j1", "j2", "j3")
 PERIOD = 0.001
 LIMITS = JointLimits(np.array([2.0, 2.0, 3.0]), np.array([10.0, 10.0, 20.0]), np.full(3, -3.0), np.full(3, 3.0),
@@ -47,18 +49,6 @@ def random_motion(rng):
     return delta, duration
 
 
-def played_stream(ex, chunks):
-    """Rows by cycle with the bridge rule (a chunk replaces everything from its first cycle on)."""
-    stream = {}
-    for rows in chunks:
-        for c in [c for c in stream if c >= rows.first_cycle]:
-            del stream[c]
-        for i in range(rows.positions.shape[0]):
-            stream[rows.first_cycle + i] = rows.positions[i], rows.velocities[i], rows.accelerations[i]
-    cycles = sorted(stream)
-    return tuple(np.array([stream[c][i] for c in cycles]) for i in range(3))
-
-
 def path_distance(positions, delta, duration):
     """Largest distance (rad) of rows from the goal's path, matched by joint 1's position."""
     s = np.linspace(0.0, 1.0, 20001)
@@ -87,7 +77,7 @@ def stop_case(seed):
     else:
         ex.abort(cycle, Code.PATH_TOLERANCE_VIOLATED, "test")
     chunks.append(ex.setpoint_rows(cycle))
-    p, v, a = played_stream(ex, chunks)
+    p, v, a = played_stream(chunks)
     return dict(seed=seed, how=how, cycle=cycle, delta=delta, duration=duration, p=p, v=v, a=a)
 
 
