@@ -117,6 +117,29 @@ class MoveCli(unittest.TestCase):
         self.assertNotIn("result:", out)
         self.assertRegex(out, r"plan: SUCCESS, 4 items")
 
+    def test_9b_a_program_that_cannot_be_planned_never_moves_the_robot_to_its_start(self):
+        # a start away from the robot (test_8 left it at square.yaml's start) and an item out of reach: the
+        # program is planned from its start before the PTP there, so it fails with the robot where it was
+        import tempfile
+
+        import numpy as np
+        from sensor_msgs.msg import JointState
+
+        before = np.array(rospy.wait_for_message("joint_states", JointState, timeout=10.0).position)
+        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+            f.write("start: [0.0, 0.3, 0.0, 0.0, 0.6, 0.0]\n"
+                    "items:\n  - {type: LIN, offset: [0.0, 2.0, 0.0], speed: 0.2}\n")
+        try:
+            code, out = move("program", f.name)
+        finally:
+            os.unlink(f.name)
+        after = np.array(rospy.wait_for_message("joint_states", JointState, timeout=10.0).position)
+        self.assertEqual(code, 1, out)
+        self.assertIn("NO_IK_SOLUTION", out)
+        self.assertIn("the robot was not moved", out)
+        self.assertNotIn("== PTP to the program's start", out)
+        self.assertLess(float(np.max(np.abs(after - before))), 1e-3, (before, after, out))
+
 
 if __name__ == "__main__":
     rostest.rosrun("industrial_motion", "move_cli", MoveCli, sys.argv)

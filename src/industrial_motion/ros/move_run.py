@@ -191,6 +191,21 @@ class MoveRunner:
         except ProgramError as exc:
             sys.stderr.write(f"move: error: program {args.file}: {exc}\n")
             return 2
+        try:
+            rospy.wait_for_service(SEQUENCE_SERVICE, timeout=STACK_WAIT_TIMEOUT)
+        except rospy.ROSException:
+            print(f"move: {SEQUENCE_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
+            return 1
+        def plan(items):
+            return rospy.ServiceProxy(SEQUENCE_SERVICE, PlanSequence)(
+                sequence_request(items, model.joint_names, model.base_link))
+
+        if self._needs_start_ptp(program, q_now, args):
+            # planned from the program's start first: a program that cannot be planned never moves the robot
+            status = plan_failure_status(plan(items))
+            if status is not None:
+                print("move: the program cannot be planned from its start: the robot was not moved")
+                return status
         if program.get("start") is not None:
             status, q_now = self._to_program_start(program["start"], q_now, model.joint_names, args, to_start)
             if status is not None:
@@ -200,13 +215,7 @@ class MoveRunner:
         print(f"== sequence of {len(items)} items: " + ", ".join(
             i.request.motion_type.name + (f" (blend {i.blend_radius * 1e3:g} mm)" if i.blend_radius else "")
             for i in items), flush=True)
-        try:
-            rospy.wait_for_service(SEQUENCE_SERVICE, timeout=STACK_WAIT_TIMEOUT)
-        except rospy.ROSException:
-            print(f"move: {SEQUENCE_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
-            return 1
-        res = rospy.ServiceProxy(SEQUENCE_SERVICE, PlanSequence)(
-            sequence_request(items, model.joint_names, model.base_link))
+        res = plan(items)
         status = plan_failure_status(res)
         if status is not None:
             return status
@@ -215,6 +224,16 @@ class MoveRunner:
             return 0
         args.motion, args.frame = "program", ""
         return self._execute(args, res, lambda: (model, None))
+
+    @staticmethod
+    def _needs_start_ptp(program, q_now, args):
+        """True when the program has a ``start`` farther than START_TOLERANCE from the joints ``q_now``
+        and the program is to be executed (a PTP goes there first)."""
+        import numpy as np
+
+        start = program.get("start")
+        return (start is not None and not args.plan_only
+                and float(np.max(np.abs(np.asarray(start, dtype=float) - q_now))) > START_TOLERANCE)
 
     def _to_program_start(self, start, q_now, joint_names, args, to_start):
         """(exit status or None to go on, joints then measured): a PTP to the program's ``start`` when the
