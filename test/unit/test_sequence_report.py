@@ -242,7 +242,7 @@ def test_cycle_time_saving_is_stopped_minus_blended():
 
 
 def test_the_figure_draws_the_measured_speed_in_mm_per_s_and_names_bad_arrays(model, tmp_path):
-    from industrial_motion.viz.sequence_plot import plot_sequence_speeds, sequence_speed_figure
+    from industrial_motion.viz.sequence_plot import MEASURED_LABEL, plot_sequence_speeds, sequence_speed_figure
 
     record, t_run, q_run = _sequence_record(model)
     speeds = sequence_speeds(model, record, motion_series(model, record, "SUCCESSFUL", t_run, q_run, t_run, q_run))
@@ -250,7 +250,7 @@ def test_the_figure_draws_the_measured_speed_in_mm_per_s_and_names_bad_arrays(mo
                                 speeds.spans, speeds.programmed_speed, t_measured=speeds.t_measured,
                                 speed_measured=speeds.speed_measured)
     lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
-    t, v = lines["blended, measured"].get_data()
+    t, v = lines[MEASURED_LABEL].get_data()
     np.testing.assert_allclose(v, speeds.speed_measured * 1e3)
     np.testing.assert_allclose(lines["programmed speed"].get_ydata(), 100.0)
     assert len(fig.axes[0].patches) == 1                                  # the one blend, shaded

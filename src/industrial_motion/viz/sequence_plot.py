@@ -12,6 +12,8 @@ from industrial_motion.viz.plots import ACTUAL_COLOR, SET_COLOR, M_TO_MM, _array
 from industrial_motion.viz.sequence_report import tcp_speed_of_joints
 
 MEASURED_COLOR = "#2f9e44"  # the measured speed of the executed blended run
+#: Its legend entry: measured in wall time, so pauses of the bus (host stalls) show as a lag behind the plan.
+MEASURED_LABEL = "blended, measured (wall time: bus pauses show as a lag)"
 
 BLEND_COLOR = "#ffd8a8"  # shading of the blends
 
@@ -53,14 +55,14 @@ def sequence_speed_figure(t_blended, speed_blended, t_stopped, speed_stopped, sp
     ax.plot(t_s, v_s * M_TO_MM, color=SET_COLOR, lw=1.2, label=f"stopped at junctions ({t_s[-1]:.2f} s)")
     ax.plot(t_b, v_b * M_TO_MM, color=ACTUAL_COLOR, lw=1.4, label=f"blended ({t_b[-1]:.2f} s)")
     if measured:
-        ax.plot(t_m, v_m * M_TO_MM, color=MEASURED_COLOR, lw=0.9, alpha=0.85, label="blended, measured")
+        ax.plot(t_m, v_m * M_TO_MM, color=MEASURED_COLOR, lw=0.9, alpha=0.85, label=MEASURED_LABEL)
     if programmed_speed is not None and np.isfinite(programmed_speed):
         ax.axhline(programmed_speed * M_TO_MM, color="#555555", lw=0.8, ls="--", label="programmed speed")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("TCP speed [mm/s]")
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=5)   # below: clear of the dips
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3)   # below: clear of the dips
     fig.tight_layout()
     return fig
 

@@ -33,8 +33,9 @@ SEQUENCE = "SEQUENCE"
 SEQUENCE_WITH_PTP = "SEQUENCE+PTP"
 #: rad, a joint that moved less than this from its first setpoint has not started the motion.
 MOTION_START_TOLERANCE = 1e-7
-#: s, the measured speed is kept from this long before the plan's start to this long after its end (the
-#: wait between the goal and the first moving setpoint is left out).
+#: s, the measured speed is kept from this long before the plan's start (the wait between the goal and the
+#: first moving setpoint is left out) to the end of the motion's window: a run that host stalls paused ends
+#: after the plan, and the figure shows it come to rest there.
 MEASURED_MARGIN = 0.25
 #: Points of each drawn LIN / CIRC of the programmed path.
 PATH_POLYLINE_POINTS = 500
@@ -351,8 +352,8 @@ class SequenceSpeeds:
 
     t_blended, speed_blended : the blended plan; t_stopped, speed_stopped : the stopped plan;
     spans : (start, end) s of the blends on the blended plan; t_measured, speed_measured : the executed run
-    (the measured positions' TCP, shifted so its setpoints start moving when the plan does, within
-    MEASURED_MARGIN of the plan's span; empty when nothing was measured); programmed_speed : m/s, the largest commanded TCP speed (NaN: none)
+    (the measured positions' TCP in wall time, shifted so its setpoints start moving when the plan does, from
+    MEASURED_MARGIN before the plan's start to the end of the motion's window; empty when nothing was measured); programmed_speed : m/s, the largest commanded TCP speed (NaN: none)
     """
 
     t_blended: np.ndarray
@@ -379,7 +380,7 @@ def sequence_speeds(model, record, series):
         if np.isfinite(shift):
             t_measured, speed_measured = tcp_speed_of_positions(series.t - shift, series.p_actual)
             t_plan = np.asarray(record.planned_times, float)
-            shown = (t_measured >= t_plan[0] - MEASURED_MARGIN) & (t_measured <= t_plan[-1] + MEASURED_MARGIN)
+            shown = t_measured >= t_plan[0] - MEASURED_MARGIN
             t_measured, speed_measured = t_measured[shown], speed_measured[shown]
     speeds = [b.programmed_speed for b in seq.blends if np.isfinite(b.programmed_speed)]
     return SequenceSpeeds(np.asarray(record.planned_times, float),
