@@ -188,12 +188,20 @@ def test_example_program_loads_and_plans_blended(model, planner):
     ({"type": "LIN", "offset": [0, 0.1]}, r"items\[0\].offset = \[0, 0.1\] must be 3 finite numbers"),
     ({"type": "CIRC", "offset": [0, 0.1, 0]}, r"items\[0\] \(CIRC\) needs exactly one of interim"),
     ({"type": "LIN", "offset": [0, 0.1, 0], "blend_radius": "big"}, r"items\[0\].blend_radius = 'big' must be"),
+    ({"type": "LIN", "offset": [0, 0.1, 0], "speed": -0.2}, r"items\[0\].speed = -0.2 must be >= 0 m/s"),
 ])
 def test_program_errors_name_the_item_and_field(model, item, message):
     from industrial_motion.planning.program import ProgramError, program_items
 
     with pytest.raises(ProgramError, match=message):
         program_items({"start": list(Q0), "items": [item]}, model)
+
+
+def test_a_start_of_the_wrong_size_is_named_with_the_values_given(model):
+    from industrial_motion.planning.program import ProgramError, program_items
+
+    with pytest.raises(ProgramError, match=r"start = \[0.3, 0.2, 0.1, 0.0, 0.5\] must be 6 finite joint values"):
+        program_items({"start": [0.3, 0.2, 0.1, 0.0, 0.5], "items": [{"type": "LIN", "offset": [0, 0.1, 0]}]}, model)
 
 
 def test_speed_plot_shows_the_stops_that_blending_removes(model, planner, tmp_path):

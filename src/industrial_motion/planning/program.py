@@ -71,8 +71,9 @@ def program_items(program, model, q_start=None):
     except (TypeError, ValueError):
         raise ProgramError(f"start = {q_start!r} must be {model.n_joints} numbers, rad") from None
     if q_start is None or q_start.shape != (model.n_joints,) or not np.all(np.isfinite(q_start)):
-        raise ProgramError(f"the program needs a start configuration of {model.n_joints} finite joint values, rad "
-                           f"(start: [...] or the caller's current state), got {q_start!r}")
+        given = program.get("start", None if q_start is None else q_start.tolist())
+        raise ProgramError(f"start = {given!r} must be {model.n_joints} finite joint values, rad (the program's "
+                           "start: [...] or the caller's current state)")
     previous = fk(model, q_start)
     items = []
     for k, (item, kind) in enumerate(zip(program["items"], kinds)):

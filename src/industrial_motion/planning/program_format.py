@@ -68,6 +68,8 @@ def check_program_shape(program):
             check_number(item, key, k)
         if check_number(item, "blend_radius", k) < 0:
             raise ProgramError(f"items[{k}].blend_radius = {item['blend_radius']!r} must be >= 0 m")
+        if check_number(item, "speed", k) < 0:
+            raise ProgramError(f"items[{k}].speed = {item['speed']!r} must be >= 0 m/s (0: the planner's default)")
         kinds.append(kind)
     return kinds
 

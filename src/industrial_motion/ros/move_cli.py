@@ -133,10 +133,14 @@ def _check(args):
             raise UsageError(f"ptp needs --joints Q1 .. Qn or the goal position X Y Z (got {len(args.xyz)} numbers)")
         if args.joints is not None and (args.rpy is not None or args.relative):
             raise UsageError("--rpy and --relative are for a pose goal, not --joints")
-    values = [v for k in ("xyz", "joints", "rpy", "interim", "center") for v in (getattr(args, k, None) or [])]
-    values += [getattr(args, "speed", 0.0), args.velocity_scaling, args.acceleration_scaling]
-    if not all(map(math.isfinite, values)):
-        raise UsageError("every number must be finite")
+    named = {"X Y Z": getattr(args, "xyz", None), "--joints": getattr(args, "joints", None),
+             "--rpy": getattr(args, "rpy", None), "--interim": getattr(args, "interim", None),
+             "--center": getattr(args, "center", None), "--speed": [getattr(args, "speed", 0.0)],
+             "--velocity-scaling": [args.velocity_scaling], "--acceleration-scaling": [args.acceleration_scaling]}
+    for name, values in named.items():
+        if values and not all(map(math.isfinite, values)):
+            shown = " ".join(f"{v:g}" for v in values)
+            raise UsageError(f"{name} {shown}: every number must be finite")
     for name in ("velocity_scaling", "acceleration_scaling"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise UsageError(f"--{name.replace('_', '-')} {getattr(args, name)} must be in (0, 1] (0 = 1)")
