@@ -176,7 +176,8 @@ def _cycle_rows(c: CycleReport):
             ("period p99.9", us(c.period_p999)), ("period max", us(c.period_max)),
             ("jitter max |period − nominal|", us(c.jitter_max)),
             (f"deadline misses (period > {DEADLINE_MISS_FACTOR:g} × nominal)", str(c.deadline_misses)),
-            ("deadline misses reported by the hardware (its own criterion)", str(c.hardware_deadline_misses)),
+            ("deadline misses reported by the hardware (EtherCAT: a cycle that started more than half a period after its "
+             "deadline; sim: a resynchronisation after a stall)", str(c.hardware_deadline_misses)),
             ("lost frames", str(c.lost_frames)), ("setpoint underruns", str(c.underruns)),
             ("longest gap without valid process data (hardware/status)",
              "n/a" if not np.isfinite(c.longest_gap) else f"{c.longest_gap * 1e3:.1f} ms"),
@@ -290,8 +291,8 @@ def _report_content(metrics, cycles, title, facts, joint_names, skipped, toleran
     summary = f"{ok} of {len(metrics) + len(skipped)} motions SUCCESSFUL" + (
         f" (skipped after a failure: {', '.join(skipped)})" if skipped else "") + f"; bus cycle: {bus_verdict}"
     explanation = (
-        "Every number is the maximum of a line in the figures below, over the motion's window (goal sent .. "
-        "result). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
+        "Every number is the maximum of a series over the motion's window (goal sent .. result), the series the "
+        "figures below draw (a sequence's path deviations are not drawn: its TCP speed is). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "
         "deviation: FK of the measured positions vs. the same; TCP tracking error: |TCP actual − TCP set| in "
         "the same cycle; following error: |q_actual − q_set| per measurement (hardware/status reports each position "
         "with its cycle: compared with the setpoint row of that cycle); peak jerk: of the "
