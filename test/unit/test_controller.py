@@ -99,10 +99,12 @@ class BufferedRunner:
         self.cycle, self.sent, self.in_transit, self.reports = 0, 0, [], []
         self.played, self.outcomes = [], []
         self.q, self.qd = q0.copy(), np.zeros(3)
+        self.goal_chunks = {}   # trajectory id -> (first_cycle, first row) of its first chunk
 
     def send(self):
         rows = self.ex.setpoint_rows(self.cycle)
         if rows is not None:
+            self.goal_chunks.setdefault(rows.trajectory_id, (rows.first_cycle, rows.positions[0]))
             # One TCP connection: a chunk never overtakes the one before it.
             due = max([self.cycle + self.transport(self.sent)] + [d for d, _ in self.in_transit])
             self.in_transit.append((due, rows))
@@ -127,6 +129,20 @@ class BufferedRunner:
             self.ex.update(self.cycle, self.q, self.qd)
             self.outcomes += self.ex.take_outcomes()
             self.cycle += 1
+
+    def step_without_the_node(self):
+        """One cycle of the hardware while the node is descheduled: nothing sent, no supervision."""
+        for due, rows in [x for x in self.in_transit if x[0] <= self.cycle]:
+            self.buffer.write_chunk(rows.first_cycle, rows.positions, rows.velocities, rows.trajectory_id)
+            self.in_transit.remove((due, rows))
+        sp = self.buffer.next_setpoint(self.cycle, self.q, self.qd)
+        self.q, self.qd = sp.position, sp.velocity
+        self.played.append(sp)
+        self.cycle += 1
+
+    def first_rows_of_goals(self):
+        """(first_cycle, first row) of the first chunk of every goal (trajectory id != 0), in id order."""
+        return [self.goal_chunks[tid] for tid in sorted(self.goal_chunks) if tid != 0]
 
     def played_arrays(self):
         return np.array([sp.position for sp in self.played]), np.array([sp.velocity for sp in self.played])
@@ -472,6 +488,26 @@ def test_rows_sent_late_after_a_goal_still_start_at_the_replacement_cycle():
     run.step(1000)
     p, v, a = run.played(1, 1000)
     assert_continuous_within_limits(p, v, a)
+
+
+@pytest.mark.parametrize("late_cycles", [8, CONFIG.lookahead_cycles + 50, 3 * CONFIG.lookahead_cycles])
+def test_a_goal_from_rest_whose_rows_are_sent_late_starts_at_rest_and_the_hardware_delays_it(late_cycles):
+    # the node was descheduled for late_cycles after the goal was built (on a loaded host 350 ms, beyond
+    # the 0.3 s lookahead): its first chunk still starts at the replacement cycle, at rest, so the buffer
+    # delays the start; cut at the lookahead it began 300 rows into the motion, moving (a step)
+    run = BufferedRunner(transport=lambda k: 3)
+    run.step(20)
+    run.ex.submit(quintic_goal([0.64, 0.2, -0.1], T=1.0), run.cycle)
+    for _ in range(late_cycles):
+        run.step_without_the_node()
+    run.step(1000 + late_cycles + 700)
+    (_, row0), = run.first_rows_of_goals()
+    assert np.all(np.abs(row0) <= LIMITS.max_acceleration * PERIOD**2), row0   # the motion's start, at rest
+    assert [(o.status, o.error_code) for o in run.outcomes] == [(GoalStatus.SUCCEEDED, Code.SUCCESSFUL)]
+    p, v = run.played_arrays()
+    assert np.all(np.abs(np.diff(v, axis=0)) <= LIMITS.max_acceleration * TOL * PERIOD + 1e-12)
+    assert run.buffer.joined_late_chunks == 0
+    np.testing.assert_allclose(p[-1], [0.64, 0.2, -0.1], atol=1e-12)
 
 
 @pytest.mark.parametrize("field, value, bound", [("period", 0.0, "> 0"), ("lookahead", -0.1, "> 0"),

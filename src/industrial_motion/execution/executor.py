@@ -448,12 +448,13 @@ class TrajectoryExecutor:
         cycle = self.clock.stream_now(cycle)
         horizon = cycle + self.config.lookahead_cycles
         if self._dirty_from is not None:
-            first = self._dirty_from
+            # from the change however late (a start from rest the hardware delays; cutting it at the
+            # lookahead made it start moving, a step), as far back as the history reaches
+            first = max(self._dirty_from, self._hist.first)
         elif self._sent_end <= horizon - self.config.chunk_cycles:
-            first = self._sent_end
+            first = max(self._sent_end, cycle - self.config.lookahead_cycles, self._hist.first)
         else:
             return None
-        first = max(first, cycle - self.config.lookahead_cycles, self._hist.first)
         horizon = max(horizon, first + self.config.chunk_cycles)  # a change planned beyond the horizon
         self._extend(horizon)
         h = self._hist
