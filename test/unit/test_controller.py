@@ -113,12 +113,7 @@ class BufferedRunner:
     def step(self, m=1):
         for _ in range(m):
             self.send()
-            for due, rows in [x for x in self.in_transit if x[0] <= self.cycle]:
-                self.buffer.write_chunk(rows.first_cycle, rows.positions, rows.velocities, rows.trajectory_id)
-                self.in_transit.remove((due, rows))
-            sp = self.buffer.next_setpoint(self.cycle, self.q, self.qd)
-            self.q, self.qd = sp.position, sp.velocity
-            self.played.append(sp)
+            self._hardware_cycle()
             self.reports.append((self.cycle, self.buffer.status_fields()))
             while self.reports and self.reports[0][0] + self.report_delay <= self.cycle:
                 status_cycle, status = self.reports.pop(0)
@@ -130,14 +125,18 @@ class BufferedRunner:
             self.outcomes += self.ex.take_outcomes()
             self.cycle += 1
 
-    def step_without_the_node(self):
-        """One cycle of the hardware while the node is descheduled: nothing sent, no supervision."""
+    def _hardware_cycle(self):
+        """The hardware's part of a cycle: chunks due arrive in the buffer, one setpoint is played."""
         for due, rows in [x for x in self.in_transit if x[0] <= self.cycle]:
             self.buffer.write_chunk(rows.first_cycle, rows.positions, rows.velocities, rows.trajectory_id)
             self.in_transit.remove((due, rows))
         sp = self.buffer.next_setpoint(self.cycle, self.q, self.qd)
         self.q, self.qd = sp.position, sp.velocity
         self.played.append(sp)
+
+    def step_without_the_node(self):
+        """One cycle of the hardware while the node is descheduled: nothing sent, no supervision."""
+        self._hardware_cycle()
         self.cycle += 1
 
     def first_rows_of_goals(self):
