@@ -11,6 +11,7 @@ goal_velocity_tolerance: 0.05  # rad/s, joints must have stopped to this at the 
 goal_time_tolerance: 0.5     # s after the trajectory end to reach the goal tolerance
 velocity_limit_tolerance: 0.02      # relative, fine-interpolation check at goal validation
 acceleration_limit_tolerance: 0.05  # relative (motion_planner's 1 ms plans pass at 1e-6; sparse clients overshoot)
+jerk_limit_tolerance: 0.05          # relative, acceleration change per bus cycle / period against max_jerk
 position_limit_tolerance: 1.0e-6    # rad
 max_scaling_rate: 2.0        # 1/s, fastest speed-scaling change (further limited by accelerations and jerks)
 max_scaling_acceleration: 20.0  # 1/s^2, the speed scaling follows an S-curve (continuous joint accelerations)

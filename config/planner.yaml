@@ -7,4 +7,6 @@ default_planning_time: 1.0   # s, PTP time limit when the request's planning_tim
 ptp_max_joint_step: 0.1      # rad, PTP vertices densified to this joint step before timing
 output_period: 0.001         # s, the timed trajectory is sampled at the bus period for the trajectory server
 action_ns: arm_controller/follow_joint_trajectory
-jerk_limited: true           # jerk-limited timing (continuous acceleration within max_jerk); false: velocity/acceleration only
+jerk_limited: true           # jerk-limited timing (continuous acceleration within max_jerk); false: velocity/acceleration only,
+                             # for comparison: its acceleration steps are beyond max_jerk, so the trajectory server refuses to
+                             # execute them (INVALID_GOAL naming the joint) unless controller.yaml's jerk_limit_tolerance allows

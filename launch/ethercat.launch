@@ -20,9 +20,9 @@
   <arg name="drives_process_priority" default="70"/>
   <arg name="bringup_timeout" default="20.0"/>
 
-  <!-- The virtual drives (scripts/virtual_drives, as launch/virtual_drives.launch starts it) with
-       every thread of the process SCHED_FIFO (chrt), the bus thread above the others: a Python bus
-       thread that waits for the GIL behind a descheduled rospy thread misses frames. -->
+  <!-- The virtual drives (scripts/virtual_drives, as launch/virtual_drives.launch starts it): the
+       bus runs in a child process of the node with no rospy in it (VirtualBusProcess), every thread
+       SCHED_FIFO (chrt, inherited), the bus thread above the others. -->
   <node if="$(arg virtual)" pkg="industrial_motion" type="virtual_drives" name="virtual_drives" output="screen"
         required="true" launch-prefix="chrt -f $(arg drives_process_priority)"
         args="--ros --config $(arg drives_config) --interface $(arg drives_interface) --create-veth $(arg interface) --rt $(arg drives_rt_priority)"/>

@@ -72,12 +72,8 @@ class EthercatExecution(unittest.TestCase):
         rospy.wait_for_service("ethercat_master/reset", 30.0)
         cls.inject = rospy.ServiceProxy("virtual_drives/inject_fault", InjectFault)
         cls.reset = rospy.ServiceProxy("ethercat_master/reset", Trigger)
-        if cls.rec.status.fault:
-            # The Python emulator can miss frames while its own node starts (GIL held by rospy
-            # start-up in its process); the master reports it like any bus fault and ~reset clears it.
-            rospy.logwarn("ethercat_execution_test: fault before the first goal (%s); ~reset", cls.rec.status.fault_message)
-            assert cls.reset().success
-            assert cls.rec.wait(lambda: not cls.rec.status.fault, 5.0)
+        # the drives' bus runs in a process of its own (no rospy): nothing misses frames at start-up
+        assert not cls.rec.status.fault, f"fault before the first goal: {cls.rec.status.fault_message}"
 
     def goal(self, target, duration):
         traj = JointTrajectory(joint_names=JOINTS)
@@ -108,8 +104,9 @@ class EthercatExecution(unittest.TestCase):
         result = self.client.get_result()
         self.assertNotEqual(result.error_code, 0)
         self.assertIn(f"slave {FAULT_SLAVE} 'j{FAULT_SLAVE}_drive'", result.error_string)
-        self.assertTrue(self.rec.status.fault)
-        self.assertIn("0x603F = 0x2310", self.rec.status.fault_message)
+        # the result and hardware/status come on two connections: wait for the status to say it too
+        self.assertTrue(self.rec.wait(lambda: self.rec.status.fault and "0x603F = 0x2310" in self.rec.status.fault_message,
+                                      5.0), self.rec.status)
         rospy.sleep(0.5)
         held = self.rec.position()
         rospy.sleep(0.3)

@@ -45,8 +45,8 @@ def quintic_goal(delta, T=1.0, k=11, names=NAMES, start_time=None, q0=np.zeros(3
 class Runner:
     """Steps an executor cycle by cycle, tracking the actual = desired (ideal drive) and the played stream."""
 
-    def __init__(self, q0=np.zeros(3), cycle=0, config=CONFIG):
-        self.ex = TrajectoryExecutor(NAMES, LIMITS, config, cycle, q0)
+    def __init__(self, q0=np.zeros(3), cycle=0, config=CONFIG, limits=LIMITS):
+        self.ex = TrajectoryExecutor(NAMES, limits, config, cycle, q0)
         self.cycle = cycle
         self.stream = {}
         self.chunks = []
@@ -648,6 +648,30 @@ def test_a_velocity_peak_between_bus_cycles_is_rejected_naming_joint_time_and_va
     # The same motion 3e-6 smaller is accepted: its peak is below the limit.
     slower = quintic_goal([delta * (1 - 3e-6)], T=duration, names=("j1",), start_time=0.0105)
     run.ex.submit(slower, run.cycle)
+
+
+@pytest.mark.parametrize("ratio,rejected", [(1.2, True), (0.9, False)])
+def test_a_goal_whose_jerk_per_bus_cycle_exceeds_the_limit_is_rejected_naming_joint_time_and_value(ratio, rejected):
+    # A rest-to-rest quintic (Eq. 11) starts with jerk 60 delta / T^3: from rest, its acceleration
+    # rises by about that times the period in the first bus cycle. With j1's max_jerk set to that
+    # jerk / ratio, 1.2 is beyond the limit and its 5 % tolerance, 0.9 within; nothing else binds.
+    duration, delta = 0.5, 0.1
+    start_jerk = 60 * delta / duration ** 3  # 48 rad/s^3
+    limits = JointLimits(LIMITS.max_velocity, LIMITS.max_acceleration, LIMITS.lower, LIMITS.upper,
+                         max_jerk=np.array([start_jerk / ratio, np.inf, np.inf]))
+    run = Runner(limits=limits)
+    goal = quintic_goal([delta], T=duration, k=51, names=("j1",), start_time=0.0105)
+    if not rejected:
+        run.ex.submit(goal, run.cycle)
+        return
+    with pytest.raises(TrajectoryRejected) as info:
+        run.ex.submit(goal, run.cycle)
+    assert info.value.result_code == Code.INVALID_GOAL
+    message = str(info.value)
+    assert "j1 jerk (acceleration change per bus cycle)" in message, message
+    assert f"beyond its limit {start_jerk / ratio:.6g} rad/s^3" in message, message
+    run.step(50)
+    assert all(np.allclose(row[0], 0.0) for row in run.stream.values())
 
 
 def test_a_goal_after_the_stream_clock_stepped_back_past_the_kept_history_starts_from_the_oldest_row():

@@ -171,6 +171,23 @@ def test_bring_up_resets_a_drive_that_starts_in_fault(rig):
     assert master.status().drive_states == ("OPERATION_ENABLED",) * N
 
 
+def test_bring_up_while_frames_are_lost_reaches_op_and_the_drives_follow(rig):
+    """1 % of the frames lost during bring-up, half of them after the slaves processed them (a reply
+    lost on its way back): a lost register write or mapping read is repeated, and a process image
+    that SOEM sized short (its read-back of the PDO mapping counts an entry it could not read as
+    0 bits) is configured again once the slave's own mapping objects prove the mapping right."""
+    rig.bus.inject(FaultKind.DROP_FRAMES, value=0.01)
+    master = rig.start()
+    rig.bus.inject(FaultKind.CLEAR)
+    assert master.status().drive_states == ("OPERATION_ENABLED",) * N
+    first, positions = rig.move(np.array([0.2, -0.2, 0.2, -0.2, 0.2, -0.2]), duration=0.5)
+    assert wait_for(lambda: master.read().cycle > first + len(positions) + 200, 5.0)
+    assert not master.status().fault, master.status().fault_message
+    actual, target, states = rig.drives()
+    np.testing.assert_allclose(actual, positions[-1], atol=FINAL_TOLERANCE)
+    assert states == ["OPERATION_ENABLED"] * N
+
+
 def test_mismatched_product_code_is_refused_naming_the_slave(rig):
     raw = _raw_config(rig.master_if)
     raw["slaves"][2]["product_code"] = 0x1234

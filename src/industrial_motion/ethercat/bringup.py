@@ -14,6 +14,7 @@
 
 Every failure is a :class:`BringUpError` naming the slave, the object or the state involved.
 """
+import logging
 import os
 import struct
 import time
@@ -27,14 +28,25 @@ try:  # pysoem is a hard requirement of the master, but importing this module mu
 except ImportError:  # pragma: no cover - reported when the master is started
     pysoem = None
 
-#: Attempts of a start-up SDO download whose frame was lost (working counter 0 / no frame).
+#: Attempts of a start-up SDO download, a register write or a mapping read whose frame was lost
+#: (working counter 0 / no frame), and of config_map when SOEM's read-back of the mapping lost one.
 MAILBOX_ATTEMPTS = 3
+#: us. SOEM's EC_TIMEOUTRET (``pysoem.settings.timeouts.ret``; EC_TIMEOUTRET3 is 3x) while the bus is
+#: brought up. SOEM's 2 ms default turns a reply that a host stall delayed by 2-20 ms into a lost
+#: frame, and SOEM's read-back of the PDO mapping counts an entry it could not read as 0 bits (a
+#: 13 B process image for a 17 B TxPDO, seen once in ~100 bring-ups). Bring-up frames go one at a
+#: time, so the longer wait costs only where a frame is really lost; the cycle sets its own receive
+#: timeout and the default is restored before it starts.
+BRINGUP_RETURN_TIMEOUT_US = 20000
 #: us. Timeout of one ``state_check`` while waiting for a state (blocking wait).
 STATE_CHECK_TIMEOUT_US = 50000
 #: s. Poll period of a non-blocking wait for a state (the cycle thread keeps the frames going).
 STATE_POLL_PERIOD = 0.01
 #: s. Pause between two detection broadcasts (config_init) while no slave answers.
 DETECTION_RETRY_PERIOD = 0.01
+
+
+_LOG = logging.getLogger(__name__)
 
 
 class BringUpError(MotionError):
@@ -95,7 +107,35 @@ def open_bus(cfg):
 
 
 def configure_to_safeop(bus, cfg, io, health: BusHealth) -> None:
-    """config_init, identities, hooks, config_dc, config_map, process-image check, wait for SAFE-OP."""
+    """config_init, identities, hooks, config_dc, config_map, process-image check, wait for SAFE-OP.
+
+    A slave whose process image SOEM sized otherwise than its PDO mapping is checked by reading its
+    mapping objects back here, each read repeated when its frame is lost: if they hold the
+    configured mapping, SOEM's own read-back lost a reply and the whole configuration is done again
+    (at most :data:`MAILBOX_ATTEMPTS` times, logged); if they do not, :class:`ProcessImageMismatch`
+    names what the slave holds.
+    """
+    saved = pysoem.settings.timeouts.ret
+    pysoem.settings.timeouts.ret = max(saved, BRINGUP_RETURN_TIMEOUT_US)
+    try:
+        for attempt in range(1, MAILBOX_ATTEMPTS + 1):
+            _init_and_map(bus, cfg)
+            wrong = _process_image_mismatch(bus, cfg, io)
+            if wrong is None:
+                break
+            if attempt == MAILBOX_ATTEMPTS:
+                raise ProcessImageMismatch(f"{wrong}; the slave's mapping objects hold the configured mapping, "
+                                           f"but SOEM's read-back of them lost a reply {attempt} times in a row")
+            _LOG.warning("bring-up: %s; the slave's mapping objects hold the configured mapping (SOEM's "
+                         "read-back lost a reply): configuring the bus again (attempt %d of %d)",
+                         wrong, attempt + 1, MAILBOX_ATTEMPTS)
+        wait_state(bus, cfg, health, AL_SAFEOP, cfg.state_timeout, blocking=True)
+    finally:
+        pysoem.settings.timeouts.ret = saved
+
+
+def _init_and_map(bus, cfg) -> None:
+    """config_init (until a slave answers or state_timeout), identities, hooks, config_dc, config_map."""
     # Slaves that boot after the master, or a host that keeps the link's other end off the CPU
     # for longer than SOEM's 20 ms detection broadcast: ask again until state_timeout.
     deadline = time.monotonic() + cfg.state_timeout
@@ -119,14 +159,61 @@ def configure_to_safeop(bus, cfg, io, health: BusHealth) -> None:
             from None
     except (pysoem.SdoError, pysoem.MailboxError, pysoem.WkcError, pysoem.PacketError) as exc:
         raise BringUpError(f"PRE-OP -> SAFE-OP hook failed: {describe_soem_error(exc, cfg)}") from None
+
+
+def _process_image_mismatch(bus, cfg, io):
+    """None when every slave's process image has its PDO mapping's size; else the text naming the
+    first that does not, after its mapping objects were read back and found to hold the
+    configured mapping (:class:`ProcessImageMismatch` when they do not)."""
     for slave, slave_cfg, drive_io in zip(bus.slaves, cfg.slaves, io):
         in_size, out_size = len(slave.input), len(slave.output)
-        if in_size != drive_io.tx_size or out_size != drive_io.rx_size:
-            raise ProcessImageMismatch(
-                f"{slave_cfg.describe()}: process image inputs {in_size} B / outputs {out_size} B, but "
+        if in_size == drive_io.tx_size and out_size == drive_io.rx_size:
+            continue
+        text = (f"{slave_cfg.describe()}: process image inputs {in_size} B / outputs {out_size} B, but "
                 f"TxPDO 0x{slave_cfg.tx_pdo.index:04X} needs {drive_io.tx_size} B and RxPDO "
                 f"0x{slave_cfg.rx_pdo.index:04X} needs {drive_io.rx_size} B")
-    wait_state(bus, cfg, health, AL_SAFEOP, cfg.state_timeout, blocking=True)
+        for assign, mapping in ((SM2_PDO_ASSIGN, slave_cfg.rx_pdo), (SM3_PDO_ASSIGN, slave_cfg.tx_pdo)):
+            held = read_pdo_assignment(slave, slave_cfg, assign)
+            wanted = [(mapping.index, [e.mapping_value for e in mapping.entries])]
+            if held != wanted:
+                raise ProcessImageMismatch(f"{text}: its 0x{assign:04X} assigns "
+                                           f"{_describe_assignment(held)}, configured {_describe_assignment(wanted)}")
+        return text
+    return None
+
+
+#: CiA 301 / ETG.1000.6 PDO assignment objects of SyncManager 2 (outputs) and 3 (inputs).
+SM2_PDO_ASSIGN = 0x1C12
+SM3_PDO_ASSIGN = 0x1C13
+
+
+def read_pdo_assignment(slave, slave_cfg, assign):
+    """[(PDO index, [mapping value 0xIIIISSLL of each entry])] of the PDOs SyncManager object
+    ``assign`` (0x1C12 / 0x1C13) assigns, read by SDO (each read repeated when its frame is lost)."""
+    out = []
+    for k in range(1, _sdo_read_int(slave, slave_cfg, assign, 0, 1) + 1):
+        pdo = _sdo_read_int(slave, slave_cfg, assign, k, 2)
+        count = _sdo_read_int(slave, slave_cfg, pdo, 0, 1)
+        out.append((pdo, [_sdo_read_int(slave, slave_cfg, pdo, j, 4) for j in range(1, count + 1)]))
+    return out
+
+
+def _describe_assignment(assignment):
+    return ", ".join(f"0x{pdo:04X} [" + " ".join(f"0x{v >> 16:04X}:{(v >> 8) & 0xFF:02X}/{v & 0xFF}" for v in values)
+                     + "]" for pdo, values in assignment) or "no PDO"
+
+
+def _sdo_read_int(slave, slave_cfg, index, subindex, size):
+    for attempt in range(MAILBOX_ATTEMPTS):
+        try:
+            return int.from_bytes(slave.sdo_read(index, subindex, size)[:size], "little")
+        except pysoem.WkcError:  # frame lost: a read is idempotent, repeat it
+            if attempt + 1 == MAILBOX_ATTEMPTS:
+                raise BringUpError(f"{slave_cfg.describe()}: reading 0x{index:04X}:{subindex:02X} lost "
+                                   f"{MAILBOX_ATTEMPTS} frames in a row") from None
+        except (pysoem.SdoError, pysoem.MailboxError, pysoem.PacketError) as exc:
+            raise BringUpError(f"{slave_cfg.describe()}: reading 0x{index:04X}:{subindex:02X} of the PDO "
+                               f"mapping failed: {type(exc).__name__} {exc}") from None
 
 
 def request_op(bus, cfg, health: BusHealth) -> None:
@@ -192,12 +279,16 @@ def _set_process_data_watchdog(slave, slave_cfg, seconds):
     Raises BringUpError naming the slave when the slave does not take the value.
     """
     wanted_ms = seconds * 1e3
-    try:
-        slave.set_watchdog("processdata", wanted_ms)
-        got_ms = slave.get_watchdog("processdata")
-    except Exception as exc:  # pysoem raises its own WkcError / PacketError for a lost datagram
-        raise BringUpError(f"{slave_cfg.describe()}: writing the process-data watchdog (0x0420) "
-                           f"sm_watchdog = {seconds} s failed: {exc}") from None
+    for attempt in range(MAILBOX_ATTEMPTS):
+        try:
+            slave.set_watchdog("processdata", wanted_ms)
+            got_ms = slave.get_watchdog("processdata")
+            break
+        except Exception as exc:  # pysoem raises its own WkcError / PacketError for a lost datagram
+            if attempt + 1 == MAILBOX_ATTEMPTS:  # a register write and read: idempotent, repeated
+                raise BringUpError(f"{slave_cfg.describe()}: writing the process-data watchdog (0x0420) "
+                                   f"sm_watchdog = {seconds} s failed {MAILBOX_ATTEMPTS} times: "
+                                   f"{type(exc).__name__} {exc}") from None
     if abs(got_ms - wanted_ms) > 0.2:
         raise BringUpError(f"{slave_cfg.describe()}: process-data watchdog (0x0420) reads {got_ms:.1f} ms after "
                            f"writing sm_watchdog = {wanted_ms:.1f} ms")

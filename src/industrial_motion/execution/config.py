@@ -38,6 +38,10 @@ class ControllerConfig:
         motion_planner (sampled at the bus period) pass with 1e-6; a client's sparse waypoints of a
         time-optimal profile make the quintic overshoot its acceleration steps (measured 2-21 % at
         2 ms samples), which these tolerances bound: 2 % velocity, 5 % acceleration by default.
+    jerk_limit_tolerance : float
+        Relative tolerance of the jerk check at goal validation: the change of acceleration between
+        two consecutive bus cycles over the period, against each joint's ``max_jerk`` (a joint
+        without a jerk limit is not checked). Jerk-limited plans pass with 1e-6.
     position_limit_tolerance : float, rad
         Absolute tolerance of the position-limit check.
     max_scaling_rate : float, 1/s
@@ -64,6 +68,7 @@ class ControllerConfig:
     goal_time_tolerance: float = 0.5
     velocity_limit_tolerance: float = 0.02
     acceleration_limit_tolerance: float = 0.05
+    jerk_limit_tolerance: float = 0.05
     position_limit_tolerance: float = 1e-6
     max_scaling_rate: float = 2.0
     max_scaling_acceleration: float = 20.0

@@ -4,7 +4,8 @@
 and the points converted to arrays once, so the server reads the bus cycle only after this
 (a long goal's validation can never cut off its own start). :func:`check_fine_interpolation`
 rejects a fine interpolation beyond a position, velocity or acceleration limit, at every bus
-cycle and at the peaks of each quintic segment between them.
+cycle and at the peaks of each quintic segment between them, or beyond a jerk limit from one bus
+cycle to the next.
 """
 import math
 from dataclasses import dataclass
@@ -248,12 +249,14 @@ def _segment_peaks(traj, t_from, order, period):
 
 
 def check_fine_interpolation(traj, t_from, t_goal, limits, config, joint_names):
-    """Reject when ``traj`` from ``t_from`` (s) is beyond a position, velocity or acceleration limit.
+    """Reject when ``traj`` from ``t_from`` (s) is beyond a position, velocity, acceleration or jerk limit.
 
     Checked at every bus cycle and at the velocity and acceleration peaks of every quintic piece
     longer than a bus period (so a client's sparse points cannot hide an overshoot between cycles;
-    the points of a plan sampled at the bus period are the setpoints themselves). The message names the
-    joint, the time from the trajectory start ``t_goal`` and the value.
+    the points of a plan sampled at the bus period are the setpoints themselves). Jerk is what the
+    drives play: the change of acceleration from one bus cycle to the next over the period, against
+    ``limits.max_jerk`` (inf: not checked). The message names the joint, the time from the
+    trajectory start ``t_goal`` and the value.
 
     Raises
     ------
@@ -266,6 +269,7 @@ def check_fine_interpolation(traj, t_from, t_goal, limits, config, joint_names):
     a_peak_t, a_peak = _segment_peaks(traj, t_from, 2, config.period)
     v_times, v_values = np.concatenate([tau, v_peak_t]), np.vstack([samples.velocities, v_peak])
     a_times, a_values = np.concatenate([tau, a_peak_t]), np.vstack([samples.accelerations, a_peak])
+    jerks = np.diff(samples.accelerations, axis=0) / config.period
     c = config
     # (quantity, times, values, excess over the allowed bound, limit named, which, unit)
     checks = (
@@ -278,6 +282,8 @@ def check_fine_interpolation(traj, t_from, t_goal, limits, config, joint_names):
          limits.max_velocity, "limit", "rad/s"),
         ("acceleration", a_times, a_values, np.abs(a_values) - limits.max_acceleration * (
             1 + c.acceleration_limit_tolerance + LIMIT_CHECK_RTOL), limits.max_acceleration, "limit", "rad/s^2"),
+        ("jerk (acceleration change per bus cycle)", tau[1:], jerks, np.abs(jerks) - limits.max_jerk * (
+            1 + c.jerk_limit_tolerance + LIMIT_CHECK_RTOL), limits.max_jerk, "limit", "rad/s^3"),
     )
     for quantity, times, values, excess, limit, which, unit in checks:
         bad = excess > 0.0

@@ -6,6 +6,7 @@ publishes ``joint_states`` (sensor_msgs/JointState, measured), ``hardware/status
 (msg/HardwareStatus) and ``hardware/cycle_periods`` (msg/CyclePeriods: every measured cycle
 period, contiguous across messages) from their own threads; the cycle loop belongs to the hardware.
 """
+import os
 import threading
 import time
 
@@ -23,6 +24,10 @@ DEFAULT_JOINT_STATE_RATE = 500.0
 DEFAULT_STATUS_RATE = 100.0
 #: Hz, default hardware/cycle_periods rate (~100 periods per message at a 1 ms bus cycle).
 DEFAULT_CYCLE_PERIODS_RATE = 10.0
+#: Niceness of the node's ROS side (publishers, subscriber, rospy's own threads) when permitted: ahead
+#: of the host's ordinary processes (a CPU hog at nice 0 halved joint_states, 235 of 500 Hz), behind
+#: every SCHED_FIFO thread of the hardware (the cycle, the virtual drives).
+DEFAULT_ROS_NICE = -10
 #: s, at most one log line per publisher this often when its message cannot be built or sent.
 PUBLISH_ERROR_LOG_PERIOD = 5.0
 
@@ -37,11 +42,16 @@ class HardwareNode:
     joint_state_rate : float, Hz
     status_rate : float, Hz
     cycle_periods_rate : float, Hz
+    nice : int or None
+        Niceness given to every thread of this process in :meth:`spin` (:func:`raise_ros_priority`);
+        None leaves the scheduling alone.
     """
 
     def __init__(self, hardware, joint_state_rate=DEFAULT_JOINT_STATE_RATE,
-                 status_rate=DEFAULT_STATUS_RATE, cycle_periods_rate=DEFAULT_CYCLE_PERIODS_RATE):
+                 status_rate=DEFAULT_STATUS_RATE, cycle_periods_rate=DEFAULT_CYCLE_PERIODS_RATE,
+                 nice=DEFAULT_ROS_NICE):
         self.hardware = hardware
+        self.nice = nice
         self.joint_state_rate = float(joint_state_rate)
         self.status_rate = float(status_rate)
         self.cycle_periods_rate = float(cycle_periods_rate)
@@ -126,6 +136,9 @@ class HardwareNode:
 
     def spin(self):
         """Start the hardware, publish until shutdown, then stop the hardware."""
+        if self.nice is not None:
+            done = raise_ros_priority(self.nice)
+            (rospy.loginfo if done.startswith("nice") else rospy.logwarn)("hardware node: ROS side %s", done)
         self.hardware.start()
         for rate, fn in ((self.joint_state_rate, self._publish_joint_state), (self.status_rate, self._publish_status),
                          (self.cycle_periods_rate, self._publish_cycle_periods)):
@@ -134,3 +147,20 @@ class HardwareNode:
             self._threads.append(t)
         rospy.spin()
         self.hardware.stop()
+
+
+def raise_ros_priority(nice=DEFAULT_ROS_NICE) -> str:
+    """Give every thread of this process the niceness ``nice`` (``setpriority(PRIO_PROCESS, tid)``:
+    on Linux a thread's own); threads started later inherit it from the thread that starts them.
+
+    Returns what was done, for the log: "nice -10 (7 threads)", or why not (no CAP_SYS_NICE).
+    """
+    tids = [int(t) for t in os.listdir("/proc/self/task")]
+    for tid in tids:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, int(nice))
+        except PermissionError as exc:
+            return f"left at its niceness (setpriority {nice}: {exc.strerror}; needs CAP_SYS_NICE)"
+        except ProcessLookupError:
+            pass  # a thread that ended meanwhile
+    return f"nice {int(nice)} ({len(tids)} threads)"
