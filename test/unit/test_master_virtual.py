@@ -17,7 +17,9 @@ pysoem = pytest.importorskip("pysoem")
 from industrial_motion.ethercat import cia402  # noqa: E402
 from industrial_motion.ethercat.config import config_from_dict, load_config  # noqa: E402
 from industrial_motion.model.limits import JointLimits  # noqa: E402
-from industrial_motion.ethercat.bringup import BringUpError, SlaveMismatch  # noqa: E402
+from industrial_motion.ethercat.bringup import (BringUpError, DriveIo, SlaveMismatch, close_bus,  # noqa: E402
+                                               configure_to_safeop, open_bus)
+from industrial_motion.ethercat.faults import BusHealth  # noqa: E402
 from industrial_motion.ethercat.faults import FaultCause  # noqa: E402
 from industrial_motion.ethercat.master import EthercatMaster  # noqa: E402
 from industrial_motion.ethercat.virtual import veth  # noqa: E402
@@ -186,6 +188,26 @@ def test_bring_up_while_frames_are_lost_reaches_op_and_the_drives_follow(rig):
     actual, target, states = rig.drives()
     np.testing.assert_allclose(actual, positions[-1], atol=FINAL_TOLERANCE)
     assert states == ["OPERATION_ENABLED"] * N
+
+
+def test_bring_up_to_safeop_holds_when_every_reply_comes_4_ms_late(rig, caplog):
+    """SOEM waits 2 ms for a reply (6 ms for a mailbox write) by default: a host stall longer than
+    that made the reply a lost frame (plain SOEM with every reply 4 ms late: config_init 41 s,
+    config_map failed; here it also needed the configuration done again). Bring-up waits BRINGUP_RETURN_TIMEOUT_US, and restores SOEM's timeout."""
+    rig.bus.inject(FaultKind.DELAY_FRAMES, value=0.004)
+    cfg = rig.config
+    io = [DriveIo(s) for s in cfg.slaves]
+    default = pysoem.settings.timeouts.ret
+    bus, _ = open_bus(cfg)
+    try:
+        with caplog.at_level("WARNING", logger="industrial_motion.ethercat.bringup"):
+            configure_to_safeop(bus, cfg, io, BusHealth(N))
+        assert [(len(s.input), len(s.output)) for s in bus.slaves] == [(d.tx_size, d.rx_size) for d in io]
+        assert not caplog.records, [r.getMessage() for r in caplog.records]  # on the first attempt: no reply lost
+        assert pysoem.settings.timeouts.ret == default
+    finally:
+        rig.bus.inject(FaultKind.CLEAR)
+        close_bus(bus)
 
 
 def test_mismatched_product_code_is_refused_naming_the_slave(rig):

@@ -32,9 +32,10 @@ except ImportError:  # pragma: no cover - reported when the master is started
 #: (working counter 0 / no frame), and of config_map when SOEM's read-back of the mapping lost one.
 MAILBOX_ATTEMPTS = 3
 #: us. SOEM's EC_TIMEOUTRET (``pysoem.settings.timeouts.ret``; EC_TIMEOUTRET3 is 3x) while the bus is
-#: brought up. SOEM's 2 ms default turns a reply that a host stall delayed by 2-20 ms into a lost
-#: frame, and SOEM's read-back of the PDO mapping counts an entry it could not read as 0 bits (a
-#: 13 B process image for a 17 B TxPDO, seen once in ~100 bring-ups). Bring-up frames go one at a
+#: brought up. SOEM's 2 ms default (6 ms for a mailbox write) turns a reply that a host stall
+#: delayed a few ms into a lost frame, and SOEM's read-back of the PDO mapping counts an entry it
+#: could not read as 0 bits (a 13 B process image for a 17 B TxPDO: one of five fresh-clone test
+#: runs; plain SOEM with every reply 4 ms late: config_init 41 s, config_map failed). Bring-up frames go one at a
 #: time, so the longer wait costs only where a frame is really lost; the cycle sets its own receive
 #: timeout and the default is restored before it starts.
 BRINGUP_RETURN_TIMEOUT_US = 20000
