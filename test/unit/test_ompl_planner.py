@@ -148,8 +148,11 @@ def test_unreachable_cartesian_goal(scene):
     pose = np.eye(4)
     pose[:3, 3] = [1.5, 0.0, 0.3]
     with pytest.raises(UnreachablePose, match=r"goal pose position \[1.5, 0.0, 0.3\] m has no IK solution within "
-                                              r"the joint limits"):
+                                              r"the joint limits: pose out of reach: wrist centre is [0-9.]+ m outside "
+                                              r"its reachable set") as err:
         OmplPlanner(scene).plan(HOME, base_M_goal=pose)
+    # the IRB 120 reaches 0.58 m: the wrist centre 1.5 m out is about 0.9 m beyond it
+    assert 0.5 < err.value.distance < 1.5, err.value.distance
 
 
 def test_typed_failures_say_which(model, scene):

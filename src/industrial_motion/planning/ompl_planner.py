@@ -256,8 +256,11 @@ class OmplPlanner:
         """
         candidates = self._ik_candidates(np.asarray(base_M_tip, dtype=float), q_start)
         if not candidates:
-            raise UnreachablePose(f"goal pose position {np.round(base_M_tip[:3, 3], 6).tolist()} m has no IK "
-                                  f"solution within the joint limits")
+            why, distance = self._why_unreachable(base_M_tip, q_start)
+            err = UnreachablePose(f"goal pose position {np.round(base_M_tip[:3, 3], 6).tolist()} m has no IK "
+                                  f"solution within the joint limits{why}")
+            err.distance = distance
+            raise err
         candidates.sort(key=lambda c: float(np.linalg.norm(c[0] - q_start)))
         Q = np.stack([c[0] for c in candidates])
         hits = self.scene.in_collision_batch(Q)
@@ -270,6 +273,19 @@ class OmplPlanner:
     def _unwrap_into_limits(self, q, q_start):
         """q shifted by 2πk per joint to the value nearest q_start within the limits, or None if a joint has none."""
         return unwrap_into_limits(q, q_start, self.model.lower, self.model.upper)
+
+    def _why_unreachable(self, base_M_tip, q_start):
+        """(": <reason>", distance m) from the analytic solver: how far the wrist centre is out of
+        reach (distance > 0), or that only branches outside the joint limits exist (0); ("", None)
+        for a robot without one."""
+        analytic = self.model.derived.analytic_ik
+        if analytic is None:
+            return "", None
+        try:
+            analytic.nearest(base_M_tip, q_start)
+        except UnreachablePose as exc:
+            return f": {exc}", getattr(exc, "distance", None)
+        return "", None
 
     def _ik_candidates(self, base_M_tip, q_start):
         """IK solutions of ``base_M_tip`` unwrapped towards ``q_start``: list of (q (n,) rad, branch or None)."""

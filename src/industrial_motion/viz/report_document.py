@@ -142,8 +142,10 @@ def _sequence_json(m: MotionMetrics):
 
 
 def _tolerance_rows(t: Tolerances, joint_names=None):
-    jerk = "none" if t.max_jerk is None else " / ".join(f"{j:.1f}" for j in t.max_jerk) + " rad/s³" + (
-        f" ({' / '.join(joint_names)})" if joint_names else "")
+    jerk = "none" if t.max_jerk is None else (
+        " / ".join(f"{j * (1 + JERK_LIMIT_SLACK):.1f}" for j in t.max_jerk) + " rad/s³"
+        + (f" ({' / '.join(joint_names)})" if joint_names else "")
+        + f" = the limits {' / '.join(f'{j:.1f}' for j in t.max_jerk)} + {JERK_LIMIT_SLACK:.0%}")
     return [("following error, per joint (trajectory server path tolerance)",
              f"{t.following_error:.4g} rad = {np.rad2deg(t.following_error):.2f}°"),
             ("planned deviation from the ideal line / arc (planner tolerance)", f"{t.planned_deviation * 1e6:.1f} µm"),
@@ -153,7 +155,8 @@ def _tolerance_rows(t: Tolerances, joint_names=None):
              "the programmed line / arc, TCP tracking error); each blend's largest TCP distance from its junction "
              "(the planner's, on its samples)",
              f"the blend radius (+{BLEND_RTOL:g} relative); its slowest TCP speed: shown, not judged"),
-            (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for finite differences)", jerk),
+            (f"peak jerk of the plan (robot limit, +{JERK_LIMIT_SLACK:.0%} for the finite differences it is measured "
+             "with)", jerk),
             ("bus: faults (bus or drive) and setpoint underruns", "0"),
             ("bus: longest cycle period and longest gap without valid process data (hardware/status) "
              "(bus_timeout of config/ethercat.yaml: no valid process data for longer is a bus fault)",
