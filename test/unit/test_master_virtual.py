@@ -173,19 +173,22 @@ def test_bring_up_resets_a_drive_that_starts_in_fault(rig):
     assert master.status().drive_states == ("OPERATION_ENABLED",) * N
 
 
-def test_bring_up_while_frames_are_lost_reaches_op_and_the_drives_follow(rig):
-    """1 % of the frames lost during bring-up, half of them after the slaves processed them (a reply
-    lost on its way back): a lost register write or mapping read is repeated, and a process image
-    that SOEM sized short (its read-back of the PDO mapping counts an entry it could not read as
-    0 bits) is configured again once the slave's own mapping objects prove the mapping right."""
-    rig.bus.inject(FaultKind.DROP_FRAMES, value=0.01)
-    master = rig.start()
-    rig.bus.inject(FaultKind.CLEAR)
+def test_bring_up_configures_the_bus_again_when_soems_mapping_read_back_loses_a_reply(rig, caplog):
+    """The reply to SOEM's read-back of slave 2's TxPDO entry 2 (0x1A00:02, position actual, 32 bit)
+    is lost: SOEM counts the entry as 0 bits and sizes the inputs 13 B for the 17 B TxPDO (the
+    failure of a fresh-clone test run). The master reads the slave's mapping objects itself, finds
+    the configured mapping, configures the bus again and comes up; the drives then follow."""
+    rig.bus.inject(FaultKind.LOSE_UPLOAD_REPLY, slave=2, value=2, error_code=0x1A00)
+    with caplog.at_level("WARNING", logger="industrial_motion.ethercat.bringup"):
+        master = rig.start()
+    warnings = [r.getMessage() for r in caplog.records]
+    assert len(warnings) == 1 and "slave 2 'j2_drive'" in warnings[0] and "inputs 13 B" in warnings[0] \
+        and "configuring the bus again (attempt 2 of 3)" in warnings[0], warnings
     assert master.status().drive_states == ("OPERATION_ENABLED",) * N
     first, positions = rig.move(np.array([0.2, -0.2, 0.2, -0.2, 0.2, -0.2]), duration=0.5)
     assert wait_for(lambda: master.read().cycle > first + len(positions) + 200, 5.0)
     assert not master.status().fault, master.status().fault_message
-    actual, target, states = rig.drives()
+    actual, _, states = rig.drives()
     np.testing.assert_allclose(actual, positions[-1], atol=FINAL_TOLERANCE)
     assert states == ["OPERATION_ENABLED"] * N
 

@@ -217,6 +217,19 @@ def test_sdo_read_write_expedited_and_segmented(rig):
     assert s.sdo_read(SCRATCH_BUFFER, 0) == payload
 
 
+def test_an_injected_lost_upload_reply_loses_one_reply_of_that_object_only(rig):
+    assert rig.master.config_init() == N_SLAVES
+    s = rig.master.slaves[1]
+    expected, other = s.sdo_read(FOLLOWING_ERROR_WINDOW, 0), rig.master.slaves[2].sdo_read(FOLLOWING_ERROR_WINDOW, 0)
+    rig.bus.inject(FaultKind.LOSE_UPLOAD_REPLY, slave=2, value=0, error_code=FOLLOWING_ERROR_WINDOW)
+    assert rig.master.slaves[2].sdo_read(FOLLOWING_ERROR_WINDOW, 0) == other  # another slave: answered
+    with pytest.raises(pysoem.WkcError):  # SOEM waits for the reply (rx_mailbox timeout), none comes
+        s.sdo_read(FOLLOWING_ERROR_WINDOW, 0)
+    assert s.sdo_read(FOLLOWING_ERROR_WINDOW, 0) == expected  # once only
+    with pytest.raises(ValueError, match=r"subindex 2.5 for 'lose_upload_reply' is not an integer 0..255"):
+        rig.bus.inject(FaultKind.LOSE_UPLOAD_REPLY, slave=2, value=2.5, error_code=FOLLOWING_ERROR_WINDOW)
+
+
 @pytest.mark.parametrize("index, subindex, data, code", [
     (0x5555, 0, None, SdoAbortCode.OBJECT_DOES_NOT_EXIST),
     (IDENTITY, 9, None, SdoAbortCode.SUBINDEX_DOES_NOT_EXIST),

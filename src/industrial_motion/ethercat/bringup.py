@@ -205,16 +205,30 @@ def _describe_assignment(assignment):
 
 
 def _sdo_read_int(slave, slave_cfg, index, subindex, size):
-    for attempt in range(MAILBOX_ATTEMPTS):
+    """Unsigned little-endian SDO upload of ``size`` bytes (repeated when its frame is lost)."""
+    data = repeated_when_lost(lambda: slave.sdo_read(index, subindex, size), slave_cfg,
+                              f"reading 0x{index:04X}:{subindex:02X} of the PDO mapping")
+    return int.from_bytes(data[:size], "little")
+
+
+def repeated_when_lost(call, slave_cfg, what, lost=None):
+    """``call()`` repeated while its frame is lost (pysoem ``WkcError``, or the kinds ``lost``), at
+    most :data:`MAILBOX_ATTEMPTS` times: only for calls that may be repeated (an SDO download or
+    upload, a register write and read). Returns what ``call`` returns.
+
+    Raises BringUpError naming the slave and ``what`` when every attempt was lost, or the slave
+    refused (an SDO abort, a mailbox error).
+    """
+    lost = (pysoem.WkcError,) if lost is None else lost
+    for attempt in range(1, MAILBOX_ATTEMPTS + 1):
         try:
-            return int.from_bytes(slave.sdo_read(index, subindex, size)[:size], "little")
-        except pysoem.WkcError:  # frame lost: a read is idempotent, repeat it
-            if attempt + 1 == MAILBOX_ATTEMPTS:
-                raise BringUpError(f"{slave_cfg.describe()}: reading 0x{index:04X}:{subindex:02X} lost "
-                                   f"{MAILBOX_ATTEMPTS} frames in a row") from None
+            return call()
+        except lost as exc:
+            if attempt == MAILBOX_ATTEMPTS:
+                raise BringUpError(f"{slave_cfg.describe()}: {what} failed {MAILBOX_ATTEMPTS} times: "
+                                   f"{describe_soem_error(exc)}") from None
         except (pysoem.SdoError, pysoem.MailboxError, pysoem.PacketError) as exc:
-            raise BringUpError(f"{slave_cfg.describe()}: reading 0x{index:04X}:{subindex:02X} of the PDO "
-                               f"mapping failed: {type(exc).__name__} {exc}") from None
+            raise BringUpError(f"{slave_cfg.describe()}: {what} failed: {describe_soem_error(exc)}") from None
 
 
 def request_op(bus, cfg, health: BusHealth) -> None:
@@ -254,18 +268,9 @@ def preop_hook(cfg, slave_cfg):
     sdos = cfg.startup_sdos(slave_cfg)
 
     def preop_to_safeop(slave):
-        for item in sdos:
-            for attempt in range(MAILBOX_ATTEMPTS):
-                try:
-                    slave.sdo_write(item.index, item.subindex, item.data)
-                    break
-                except pysoem.WkcError as exc:  # frame lost: the download is idempotent, repeat it
-                    if attempt + 1 == MAILBOX_ATTEMPTS:
-                        raise BringUpError(f"{slave_cfg.describe()}: start-up SDO {item} failed "
-                                           f"{MAILBOX_ATTEMPTS} times: {describe_soem_error(exc, cfg)}") from None
-                except (pysoem.SdoError, pysoem.MailboxError, pysoem.PacketError) as exc:
-                    raise BringUpError(f"{slave_cfg.describe()}: start-up SDO {item} failed: "
-                                       f"{describe_soem_error(exc, cfg)}") from None
+        for item in sdos:  # a download may be repeated when its frame was lost
+            repeated_when_lost(lambda: slave.sdo_write(item.index, item.subindex, item.data), slave_cfg,
+                               f"start-up SDO {item}")
         _set_process_data_watchdog(slave, slave_cfg, cfg.sm_watchdog)
         if cfg.dc_enabled:
             slave.dc_sync(True, cfg.cycle_period_ns, int(round(cfg.sync0_shift * 1e9)))
@@ -280,16 +285,14 @@ def _set_process_data_watchdog(slave, slave_cfg, seconds):
     Raises BringUpError naming the slave when the slave does not take the value.
     """
     wanted_ms = seconds * 1e3
-    for attempt in range(MAILBOX_ATTEMPTS):
-        try:
-            slave.set_watchdog("processdata", wanted_ms)
-            got_ms = slave.get_watchdog("processdata")
-            break
-        except Exception as exc:  # pysoem raises its own WkcError / PacketError for a lost datagram
-            if attempt + 1 == MAILBOX_ATTEMPTS:  # a register write and read: idempotent, repeated
-                raise BringUpError(f"{slave_cfg.describe()}: writing the process-data watchdog (0x0420) "
-                                   f"sm_watchdog = {seconds} s failed {MAILBOX_ATTEMPTS} times: "
-                                   f"{type(exc).__name__} {exc}") from None
+
+    def write_and_read():
+        slave.set_watchdog("processdata", wanted_ms)
+        return slave.get_watchdog("processdata")
+
+    # pysoem raises its own errors (WkcError, PacketError, ...) for a lost register datagram
+    got_ms = repeated_when_lost(write_and_read, slave_cfg,
+                                f"writing the process-data watchdog (0x0420) sm_watchdog = {seconds} s", lost=(Exception,))
     if abs(got_ms - wanted_ms) > 0.2:
         raise BringUpError(f"{slave_cfg.describe()}: process-data watchdog (0x0420) reads {got_ms:.1f} ms after "
                            f"writing sm_watchdog = {wanted_ms:.1f} ms")
@@ -315,20 +318,24 @@ def wait_state(bus, cfg, health: BusHealth, state, timeout, blocking) -> None:
             time.sleep(STATE_POLL_PERIOD)
 
 
-def describe_soem_error(exc, cfg) -> str:
-    """Text of a pysoem SdoError / MailboxError / PacketError / WkcError naming the slave."""
-    pos = getattr(exc, "slave_pos", 0)
-    who = cfg.slaves[pos - 1].describe() if 1 <= pos <= len(cfg.slaves) else f"slave {pos}"
-    if pysoem is not None and isinstance(exc, pysoem.SdoError):
-        return (f"{who}: SDO 0x{exc.index:04X}:{exc.subindex:02X} aborted with 0x{exc.abort_code:08X} "
-                f"({exc.desc})")
-    if pysoem is not None and isinstance(exc, pysoem.MailboxError):
-        return f"{who}: mailbox error {exc.error_code} ({exc.desc})"
-    if pysoem is not None and isinstance(exc, pysoem.WkcError):
-        return f"working counter {exc.wkc} (no answer)"
+def describe_soem_error(exc, cfg=None) -> str:
+    """Text of a pysoem SdoError / MailboxError / PacketError / WkcError, naming the slave (from
+    ``cfg``; without it the caller names the slave)."""
     if isinstance(exc, BringUpError):
         return str(exc)
-    return f"{who}: {type(exc).__name__} {getattr(exc, 'error_code', '')}"
+    if pysoem is not None and isinstance(exc, pysoem.SdoError):
+        detail = f"SDO 0x{exc.index:04X}:{exc.subindex:02X} aborted with 0x{exc.abort_code:08X} ({exc.desc})"
+    elif pysoem is not None and isinstance(exc, pysoem.MailboxError):
+        detail = f"mailbox error {exc.error_code} ({exc.desc})"
+    elif pysoem is not None and isinstance(exc, pysoem.WkcError):
+        return f"working counter {exc.wkc} (no answer)"
+    else:
+        detail = f"{type(exc).__name__} {getattr(exc, 'error_code', '') or exc}".rstrip()
+    if cfg is None:
+        return detail
+    pos = getattr(exc, "slave_pos", 0)
+    who = cfg.slaves[pos - 1].describe() if 1 <= pos <= len(cfg.slaves) else f"slave {pos}"
+    return f"{who}: {detail}"
 
 
 def _open_fds():

@@ -70,9 +70,13 @@ class FaultKind:
     REPLUG = "replug"
     DRIVE_FAULT = "drive_fault"  # slave, error_code
     FREEZE_ENCODER = "freeze_encoder"  # slave, value: 1 freeze / 0 release
+    #: slave, error_code: object index, value: subindex. The slave's next SDO upload of that object is
+    #: executed but its reply never comes (a reply lost on its way back, once).
+    LOSE_UPLOAD_REPLY = "lose_upload_reply"
     CLEAR = "clear"  # all network faults off, encoders released
 
-    ALL = (DROP_FRAMES, CORRUPT_FRAMES, DELAY_FRAMES, SILENCE, UNPLUG, REPLUG, DRIVE_FAULT, FREEZE_ENCODER, CLEAR)
+    ALL = (DROP_FRAMES, CORRUPT_FRAMES, DELAY_FRAMES, SILENCE, UNPLUG, REPLUG, DRIVE_FAULT, FREEZE_ENCODER,
+           LOSE_UPLOAD_REPLY, CLEAR)
 
 
 @dataclass(frozen=True)
@@ -266,13 +270,15 @@ class VirtualBus:
         """Inject a fault (see :class:`FaultKind`); ``slave`` is the position 1..N."""
         if kind not in FaultKind.ALL:
             raise ValueError(f"fault kind {kind!r} unknown, expected one of {FaultKind.ALL}")
-        if kind in (FaultKind.UNPLUG, FaultKind.DRIVE_FAULT, FaultKind.FREEZE_ENCODER) \
+        if kind in (FaultKind.UNPLUG, FaultKind.DRIVE_FAULT, FaultKind.FREEZE_ENCODER, FaultKind.LOSE_UPLOAD_REPLY) \
                 and not 1 <= slave <= len(self.slaves):
             raise ValueError(f"slave position {slave} out of range 1..{len(self.slaves)} for fault {kind!r}")
         if kind in (FaultKind.DROP_FRAMES, FaultKind.CORRUPT_FRAMES) and not 0.0 <= value <= 1.0:
             raise ValueError(f"fraction {value} for {kind!r} outside 0..1")
         if kind in (FaultKind.DELAY_FRAMES, FaultKind.SILENCE) and not 0.0 <= value <= 1.0:
             raise ValueError(f"duration {value} s for {kind!r} outside 0..1 s")
+        if kind == FaultKind.LOSE_UPLOAD_REPLY and not (0 <= value <= 255 and float(value).is_integer()):
+            raise ValueError(f"subindex {value} for {kind!r} is not an integer 0..255")
         return self.call(lambda: self._inject(kind, slave, value, error_code))
 
     def _inject(self, kind, slave, value, error_code):
@@ -294,6 +300,8 @@ class VirtualBus:
             self.drives[slave - 1].raise_fault(int(error_code))
         elif kind == FaultKind.FREEZE_ENCODER:
             self.drives[slave - 1].encoder_frozen = bool(value)
+        elif kind == FaultKind.LOSE_UPLOAD_REPLY:
+            self.drives[slave - 1].sdo.lost_upload_replies.add((int(error_code), int(value)))
         elif kind == FaultKind.CLEAR:
             self.drop_fraction = self.corrupt_fraction = self.delay = 0.0
             self.unplugged_from = len(self.slaves)

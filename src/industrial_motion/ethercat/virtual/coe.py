@@ -214,6 +214,8 @@ class SdoServer:
         self.object_names = {}  # index -> object name for SDO information (default: name of subindex 0)
         self.object_types = {}  # index -> (object code, data type) where the default guess is wrong
         self.download_state = None  # (index, subindex, bytearray, size, toggle)
+        #: {(index, subindex)}: the next upload of each is executed and its reply lost (fault injection, once)
+        self.lost_upload_replies = set()
 
     def _header(self, length, mbx_type=MBX_TYPE_COE):
         self.own_counter = self.own_counter % 7 + 1
@@ -256,7 +258,11 @@ class SdoServer:
         try:
             if ccs == SDO_UPLOAD_REQUEST:
                 self.download_state = None
-                return self._upload_init(command, index, subindex)
+                reply = self._upload_init(command, index, subindex)
+                if (index, subindex) in self.lost_upload_replies:
+                    self.lost_upload_replies.discard((index, subindex))
+                    return None  # executed; its reply lost on the way back (injected)
+                return reply
             if ccs == SDO_UPLOAD_SEGMENT_REQUEST:
                 return self._upload_segment(command)
             if ccs == SDO_DOWNLOAD_INIT:
