@@ -97,7 +97,7 @@ class MoveCli(unittest.TestCase):
         self.assertEqual(code, 0, out)
         self.assertIn("== PTP to the program's start [0.3, 0.2, 0.1, 0.0, 0.5, 0.0]", out)
         self.assertIn("== sequence of 4 items: LIN (blend 20 mm), LIN (blend 20 mm), LIN, CIRC", out)
-        self.assertRegex(out, r"plan: SUCCESS, 4 items, [0-9]+ points, duration [0-9.]+ s, 1 stops, 2 blends")
+        self.assertRegex(out, r"plan: SUCCESS, 4 items, [0-9]+ points, duration [0-9.]+ s, 1 stop, 2 blends")
         blends = re.findall(r"blend [12]: radius ([0-9.]+) mm, TCP at most ([0-9.]+) mm from the junction, "
                             r"slowest TCP speed ([0-9.]+) m/s", out)
         self.assertEqual(len(blends), 2, out)

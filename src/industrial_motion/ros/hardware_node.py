@@ -81,7 +81,10 @@ class HardwareNode:
                 return  # a chunk still arriving while the node stops: the hardware process went first
             raise
         if receipt.delayed:
-            rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played; start from rest "
+            # The normal case, not a warning: the server asks for a start only start_delay (5 ms) ahead, for
+            # the shortest goal -> motion latency, and a first chunk through ROS takes longer; a start from
+            # rest simply waits for its setpoints (the offset is reported in hardware/status).
+            rospy.loginfo("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played; start from rest "
                           "delayed (cycle offset now %d)", msg.first_cycle, receipt.played_cycle, receipt.cycle_offset)
         elif receipt.late:
             rospy.logwarn("hardware/setpoints: chunk for cycle %d arrived after cycle %d was played while moving: %s",

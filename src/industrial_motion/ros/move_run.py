@@ -144,6 +144,7 @@ class MoveRunner:
         """Send ``res.trajectory`` as a FollowJointTrajectory goal, wait for the result, print it and the path
         error (``model_of()`` -> (robot model or None, why not)); returns the exit status."""
         import actionlib
+        from actionlib_msgs.msg import GoalStatus
         from industrial_motion.msg import FollowJointTrajectoryAction, FollowJointTrajectoryGoal
 
         client = actionlib.SimpleActionClient(DEFAULT_ACTION_NS, FollowJointTrajectoryAction)
@@ -162,6 +163,9 @@ class MoveRunner:
         q_recorded = recorder.stop()
         result = client.get_result()
         print(f"result: {RESULT_NAMES.get(result.error_code, '?')} ({result.error_code}) {result.error_string}".rstrip())
+        if client.get_state() == GoalStatus.REJECTED:  # nothing was executed: no duration, no path error
+            print("the trajectory server rejected the goal: nothing moved")
+            return 1
         print(f"duration: {t_done - t_send:.3f} s executed (planned {res.trajectory_duration:.3f} s)")
         model, error = model_of()
         if model is None:
@@ -283,7 +287,7 @@ def print_sequence_plan(res, n_items):
     """Print a PlanSequence answer: duration, stops and, per blend, how far the TCP came from its junction
     (against the radius) and its slowest speed there; the largest deviation from the programmed path."""
     print(f"plan: SUCCESS, {n_items} items, {len(res.trajectory.points)} points, duration "
-          f"{res.trajectory_duration:.3f} s, {res.stops} stops, {len(res.blend_radius)} blends, max deviation "
+          f"{res.trajectory_duration:.3f} s, {res.stops} stop{'' if res.stops == 1 else 's'}, {len(res.blend_radius)} blend{'' if len(res.blend_radius) == 1 else 's'}, max deviation "
           f"outside the blends {res.max_path_deviation * 1e6:.2f} um, planning time {res.planning_time * 1e3:.1f} ms")
     for line in blend_lines(res):
         print(line)

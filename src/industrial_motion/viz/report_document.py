@@ -291,8 +291,10 @@ def _report_content(metrics, cycles, title, facts, joint_names, skipped, toleran
         header[-2] = f"max following error [mdeg] ({' / '.join(joint_names)})"
     ok = sum(1 for m in metrics if m.succeeded)
     bus_verdict = verdict_text(tolerances.bus_checks(cycles))
+    failed_checks = [m.name for m in metrics if m.succeeded and not tolerances.passed(m)]
     summary = f"{ok} of {len(metrics) + len(skipped)} motions SUCCESSFUL" + (
-        f" (skipped after a failure: {', '.join(skipped)})" if skipped else "") + f"; bus cycle: {bus_verdict}"
+        f" (skipped after a failure: {', '.join(skipped)})" if skipped else "") + (
+        f"; checks FAIL: {', '.join(failed_checks)}" if failed_checks else "; checks: PASS") + f"; bus cycle: {bus_verdict}"
     explanation = (
         "Every number is the maximum of a series over the motion's window (goal sent .. result), the series the "
         "figures below draw (a sequence's path deviations are not drawn: its TCP speed is). Planned deviation: FK of the played 1 kHz setpoints vs. the ideal line / arc; executed "

@@ -8,6 +8,7 @@ import ctypes
 import gc
 import multiprocessing
 import os
+import signal
 import threading
 import time
 
@@ -24,6 +25,9 @@ def _lock_memory():
 
 
 def _bus_process_main(drives, ifname, seed, realtime_priority, netns, conn):
+    # Ctrl-C in a terminal reaches the whole process group: the drives' power is the parent's to cut
+    # (``stop``, or the pipe closing), so the master can still disable them while it shuts down
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     bus = VirtualBus(drives, ifname, seed=seed, realtime_priority=realtime_priority)
     if realtime_priority:
         _lock_memory()
