@@ -75,7 +75,7 @@ class MoveCli(unittest.TestCase):
         code, out = move("ptp", "--joints", "0", "0", "0")
         self.assertEqual(code, 2, out)
         self.assertEqual(out.splitlines(), ["move: error: INVALID_GOAL_CONSTRAINTS (-16): InvalidMotionRequest: "
-                                            "goal_joint_positions has 3 values for 6 goal_joint_names"])
+                                            "--joints (goal_joint_positions) has 3 values for 6 goal_joint_names"])
 
     def test_6_an_unknown_frame_is_one_line_and_exit_status_2(self):
         code, out = move("lin", "0", "0", "0.1", "--frame", "no_such_link")

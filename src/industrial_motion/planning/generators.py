@@ -321,7 +321,9 @@ class _CartesianGenerator(TrajectoryGenerator):
 
     def _validate_command(self, request):
         speed = float(request.tcp_speed)
-        if not np.isfinite(speed) or speed < 0:
+        if not np.isfinite(speed):
+            raise InvalidMotionRequest(f"tcp_speed = {speed} m/s is not finite (0 = default)")
+        if speed < 0:
             raise InvalidMotionRequest(f"tcp_speed = {speed} m/s must be >= 0 (0 = default)")
         if request.base_M_goal is not None:
             _check_goal_reachable(self.model, request.base_M_goal, request.start_position)

@@ -124,6 +124,8 @@ class MoveRunner:
             print(f"move: {PLANNER_SERVICE} not available within {STACK_WAIT_TIMEOUT:g} s: is bringup.launch running?")
             return 1
         res = plan(plan_request(args))
+        if getattr(args, "joints", None) is not None:  # the request field is what the user typed as --joints
+            res.error_message = res.error_message.replace("goal_joint_positions", "--joints (goal_joint_positions)")
         status = plan_failure_status(res)
         if status is not None:
             return status
