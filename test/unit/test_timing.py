@@ -504,7 +504,8 @@ def assert_jerk_limited(traj, vmax, amax, jmax, period=PERIOD):
     assert np.all(steps <= jmax * np.diff(s.t)[:, None] * tol)
     np.testing.assert_allclose(s.velocities[[0, -1]], 0.0, atol=1e-12)
     np.testing.assert_allclose(s.accelerations[[0, -1]], 0.0, atol=1e-9)
-    quintic = QuinticSegments.from_arrays(s.t, s.positions, s.velocities, s.accelerations)
+    w = s.whole_periods(period)  # the piece to an end sampled after the last cycle is never played
+    quintic = QuinticSegments.from_arrays(w.t, w.positions, w.velocities, w.accelerations)
     for order, limit in ((1, vmax), (2, amax), (3, jmax)):
         assert np.all(peak_magnitudes(quintic, order) <= limit * tol), order
     return s
@@ -546,6 +547,23 @@ def test_jerk_limited_timing_of_a_path_whose_tightened_grid_strands_the_motion()
     assert fast.duration <= tp.duration <= 2.0 * fast.duration, (fast.duration, tp.duration)
     assert_jerk_limited(tp.trajectory, MODEL.limits.max_velocity, MODEL.limits.max_acceleration,
                         MODEL.limits.max_jerk)
+
+
+@pytest.mark.parametrize("tail", [1e-9, 1e-7, 1e-6])
+def test_the_fine_interpolation_check_ignores_the_end_sampled_a_moment_after_the_last_cycle(robot, tail):
+    # A duration ``tail`` s past a whole number of bus periods: the end, sampled after the last cycle,
+    # made a last quintic piece of ``tail`` s, whose end states' rounding read as a jerk thousands of
+    # times the limit, and the fine-interpolation check stretched the motion (3328x for 1e-9 s; a 2.2 s
+    # PTP of the demo became 73 s, 1 of 300 OMPL paths). The server never plays that piece.
+    from industrial_motion.timing.jerk import _fine_interpolation_stretch
+    lim = robot.limits
+    q = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.5, -0.3, 0.4, 0.2, -0.6, 0.8]])
+    traj = time_parameterize(q, robot, jerk_limited=True).trajectory
+    stretch = (np.ceil(traj.duration / 1e-3) * 1e-3 + tail) / (traj.duration / traj.stretch)
+    out = _fine_interpolation_stretch(traj.with_stretch(stretch), lim.max_velocity, lim.max_acceleration,
+                                      lim.max_jerk)
+    assert out.stretch <= stretch * 1.01, (stretch, out.stretch)
+    assert_jerk_limited(out, lim.max_velocity, lim.max_acceleration, lim.max_jerk)
 
 
 def test_jerk_limited_timing_is_rest_to_rest_and_needs_jerk_limits():

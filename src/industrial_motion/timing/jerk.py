@@ -270,7 +270,10 @@ def _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk):
     stretch = traj.stretch
     for _ in range(FINE_ROUNDS):
         traj = traj.with_stretch(stretch)
-        s = sample_at_period(traj, FINE_PERIOD)
+        # Whole bus periods only: the piece to the end sampled after the last cycle is never played, and
+        # its rounding read as a jerk 27,000 times the limit (a 2.2 s PTP was stretched to 73 s); the
+        # 0.25 ms verification above covers that tail.
+        s = sample_at_period(traj, FINE_PERIOD).whole_periods(FINE_PERIOD)
         quintic = QuinticSegments.from_arrays(s.t, s.positions, s.velocities, s.accelerations)
         ratio = max(float(np.max(peak_magnitudes(quintic, 1) / max_velocity)),
                     float(np.sqrt(np.max(peak_magnitudes(quintic, 2) / max_acceleration))),

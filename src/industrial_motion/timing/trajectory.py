@@ -99,6 +99,16 @@ class TrajectorySamples:
         """The :class:`KinematicState` of sample ``i``."""
         return KinematicState(self.positions[i], self.velocities[i], self.accelerations[i])
 
+    def whole_periods(self, period):
+        """These samples without the last one when it follows the one before by less than ``period``
+        (s): the end, sampled after the last bus cycle (:func:`sample_at_period`). The trajectory
+        server holds the end from the next cycle on and never plays the quintic of that short piece,
+        whose rounding over a piece of 1e-7 s reads as a jerk of 10^7 rad/s^3."""
+        if self.t.shape[0] < 3 or self.t[-1] - self.t[-2] >= period * (1.0 - 1e-6):
+            return self
+        return TrajectorySamples(self.t[:-1], self.positions[:-1], self.velocities[:-1], self.accelerations[:-1],
+                                 self.jerks[:-1])
+
 
 @dataclass(frozen=True)
 class JointTrajectory:
