@@ -140,8 +140,8 @@ class HardwareNode:
     def spin(self):
         """Start the hardware, publish until shutdown, then stop the hardware."""
         if self.nice is not None:
-            done = raise_ros_priority(self.nice)
-            (rospy.loginfo if done.startswith("nice") else rospy.logwarn)("hardware node: ROS side %s", done)
+            raised, what = raise_ros_priority(self.nice)
+            (rospy.loginfo if raised else rospy.logwarn)("hardware node: ROS side %s", what)
         self.hardware.start()
         for rate, fn in ((self.joint_state_rate, self._publish_joint_state), (self.status_rate, self._publish_status),
                          (self.cycle_periods_rate, self._publish_cycle_periods)):
@@ -152,18 +152,18 @@ class HardwareNode:
         self.hardware.stop()
 
 
-def raise_ros_priority(nice=DEFAULT_ROS_NICE) -> str:
+def raise_ros_priority(nice=DEFAULT_ROS_NICE):
     """Give every thread of this process the niceness ``nice`` (``setpriority(PRIO_PROCESS, tid)``:
     on Linux a thread's own); threads started later inherit it from the thread that starts them.
 
-    Returns what was done, for the log: "nice -10 (7 threads)", or why not (no CAP_SYS_NICE).
+    Returns (done, text for the log): (True, "nice -10 (7 threads)"), or (False, why not: no CAP_SYS_NICE).
     """
     tids = [int(t) for t in os.listdir("/proc/self/task")]
     for tid in tids:
         try:
             os.setpriority(os.PRIO_PROCESS, tid, int(nice))
         except PermissionError as exc:
-            return f"left at its niceness (setpriority {nice}: {exc.strerror}; needs CAP_SYS_NICE)"
+            return False, f"left at its niceness (setpriority {nice}: {exc.strerror}; needs CAP_SYS_NICE)"
         except ProcessLookupError:
             pass  # a thread that ended meanwhile
-    return f"nice {int(nice)} ({len(tids)} threads)"
+    return True, f"nice {int(nice)} ({len(tids)} threads)"
