@@ -259,3 +259,21 @@ def test_peak_magnitudes_bound_a_dense_sampling_of_random_quintics_and_reach_it(
         peak = peak_magnitudes(q, order)
         assert np.all(peak >= sampled * (1 - 1e-12))
         np.testing.assert_allclose(peak, sampled, rtol=1e-3)  # the sampling misses up to snap · 0.4 µs
+
+
+def test_peak_velocity_of_quintics_is_found_on_the_pieces_that_the_chord_bound_does_not_clear():
+    """Velocity peaks (roots of a cubic) are searched only where a piece's end values plus P·h²/8 (P its
+    closed-form jerk peak) exceed the joint's largest end value: a cruise with one bump between two
+    samples, the bump found to 1e-12 of a dense sampling, the cruise pieces cleared by the bound."""
+    from industrial_motion.timing.spline import peak_magnitudes
+    t = np.arange(11) * 1e-3
+    v = np.full((11, 2), 2.0)
+    a = np.zeros((11, 2))
+    a[5, 0] = 40.0  # joint 0 accelerates through knot 5 and decelerates back: its velocity bumps between knots
+    p = np.cumsum(np.vstack([[0.0, 0.0], 2.0e-3 * np.ones((10, 2))]), axis=0)
+    q = QuinticSegments.from_arrays(t, p, v, a)
+    dense = np.abs(q.sample(np.linspace(0.0, 1e-2, 200001)).velocities).max(axis=0)
+    peak = peak_magnitudes(q, 1)
+    assert peak[0] > 2.0 + 1e-3  # the bump rises above every end value
+    np.testing.assert_allclose(peak, dense, rtol=1e-9)
+    np.testing.assert_allclose(peak[1], 2.0, rtol=1e-12)

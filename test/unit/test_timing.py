@@ -597,3 +597,29 @@ def test_jerk_limited_lin_cruises_at_the_commanded_speed(robot, lin, v):
     assert speed.max() <= v * (1 + 1e-3)
     cruise = speed[(s.t > 0.35 * tp.duration) & (s.t < 0.65 * tp.duration)]
     np.testing.assert_allclose(cruise, v, rtol=1e-3)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_warm_started_solves_equal_a_solve_from_scratch_as_interval_scales_fall(seed):
+    """FastestTiming (the jerk-limited timing's rounds) reuses the previous solve's rows, controllable sets,
+    forward pass and verification; each result is the one solve_fastest finds from scratch."""
+    from industrial_motion.timing.constraints import JointAccelerationConstraint, JointVelocityConstraint
+    from industrial_motion.timing.grid import make_grid
+    from industrial_motion.timing.topp import FastestTiming, solve_fastest
+    q = random_path(seed, k=9)
+    path = GeometricPath(q)
+    constraints = [JointVelocityConstraint(VMAX), JointAccelerationConstraint(AMAX)]
+    grid = make_grid(path.knots, 200)[0]
+    warm = FastestTiming(path, constraints, grid)
+    rng = np.random.default_rng(seed)
+    scale = None
+    for _ in range(4):
+        got, cold = warm.solve(scale), solve_fastest(path, constraints, grid, scale=scale)
+        np.testing.assert_array_equal(got.x, cold.x)
+        np.testing.assert_array_equal(got.u, cold.u)
+        np.testing.assert_array_equal(got.scale, cold.scale)
+        # the next round tightens a random stretch of intervals, as a window of the moving average does
+        factor = np.ones(grid.shape[0] - 1)
+        lo = int(rng.integers(0, grid.shape[0] - 40))
+        factor[lo:lo + int(rng.integers(5, 40))] = rng.uniform(0.5, 0.99)
+        scale = got.scale * factor

@@ -33,7 +33,7 @@ import numpy as np
 
 from industrial_motion.timing.grid import PathAt
 from industrial_motion.timing.spline import QuinticSegments, peak_magnitudes
-from industrial_motion.timing.topp import solve_fastest
+from industrial_motion.timing.topp import FastestTiming
 from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajectory, KinematicState, as_positive_limits, hold_outside,
                                                  sample_at_period, sample_times, stack_samples)
 
@@ -233,8 +233,11 @@ def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, 
     max_jerk = as_positive_limits("max_jerk", max_jerk, path.dof)
     window = smoothing_window(max_acceleration, max_jerk)
     scale = None
+    timing = FastestTiming(path, constraints, grid)  # warm-started from round to round
     for _ in range(JERK_ROUNDS):
-        solution = solve_fastest(path, constraints, grid, scale=scale)
+        if timing.grid.shape != grid.shape:
+            timing = FastestTiming(path, constraints, grid)
+        solution = timing.solve(scale)
         grid = solution.grid  # (halved where the solve needed it)
         traj = SmoothedPathTrajectory(path, solution, window)
         t, speed, acc, jerk = limit_ratios(traj, constraints, max_jerk, ROUND_PERIOD)

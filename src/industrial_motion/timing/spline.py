@@ -142,10 +142,13 @@ class PiecewisePolynomial:
         return right - left
 
 
-#: Uniform samples per piece from which :func:`peak_magnitudes` starts its Newton iterations.
+#: Uniform samples per piece from which the Newton iterations of :func:`peak_magnitudes` start (pieces
+#: whose extrema are roots of a cubic or higher: the velocity of a quintic).
 PEAK_SAMPLES = 5
 #: Newton iterations on the derivative's root in :func:`peak_magnitudes` (quadratic convergence).
 PEAK_NEWTON_STEPS = 6
+#: Highest degree of the derivative whose roots :func:`peak_magnitudes` takes in closed form.
+CLOSED_FORM_DEGREE = 2
 
 
 def _piece_values(coefficients, tau):
@@ -160,9 +163,14 @@ def peak_magnitudes(trajectory, order):
     """True peak of ``|d^order q / dt^order|`` of every joint over a PiecewisePolynomial (for instance
     QuinticSegments through a trajectory's samples), between its knots, not only at them.
 
-    Each piece is sampled at ``PEAK_SAMPLES`` uniform points; from the largest, Newton's method on
-    the root of the next derivative (``q^(order+1)(τ) = 0``, ``PEAK_NEWTON_STEPS`` steps, clipped
-    to the piece) lands on the extremum, whose value is the peak unless a piece end is larger.
+    The peak of a piece lies at one of its ends or at a root of the next derivative inside it. Where
+    that derivative has degree ≤ 2 (a quintic's acceleration and jerk) its roots are taken in closed
+    form. Otherwise (a quintic's velocity) every piece is first bounded by its larger end value plus
+    ``P h² / 8``, ``P`` the closed-form peak of the derivative two orders up and ``h`` the piece
+    duration (a function whose second derivative stays within ±P rises at most that far above the
+    chord between its ends); only the pieces whose bound exceeds the joint's largest end value are
+    searched, each from the largest of ``PEAK_SAMPLES`` uniform samples by Newton's method on the root
+    of the next derivative (``PEAK_NEWTON_STEPS`` steps, clipped to the piece).
 
     Parameters
     ----------
@@ -176,9 +184,57 @@ def peak_magnitudes(trajectory, order):
     order = int(order)
     if not 0 <= order <= 3:
         raise InvalidInput(f"order = {order} must be 0, 1, 2 or 3")
-    c = [trajectory._derivative(order + k) for k in range(3)]
+    n_pieces = trajectory.coefficients.shape[0]
     h = np.diff(trajectory.breakpoints) if trajectory.breakpoints.shape[0] > 1 else np.zeros(1)
-    h = np.maximum(h[:c[0].shape[0]], 0.0)
+    h = np.maximum(h[:n_pieces], 0.0)
+    degree = trajectory.degree - order
+    if degree - 1 <= CLOSED_FORM_DEGREE:
+        return _closed_form_piece_peaks(trajectory, order, h).max(axis=0)
+    c = _trimmed_derivative(trajectory, order)
+    ends = np.maximum(np.abs(c[:, 0]), np.abs(_joint_values(c, np.broadcast_to(h[:, None], c[:, 0].shape))))
+    peak = ends.max(axis=0)
+    if trajectory.degree - order - 3 <= CLOSED_FORM_DEGREE:
+        curvature = _closed_form_piece_peaks(trajectory, order + 2, h)
+        candidate = ends + curvature * (h * h / 8.0)[:, None] > peak[None, :]
+    else:
+        candidate = np.ones(ends.shape, dtype=bool)
+    pieces, joints = np.nonzero(candidate)
+    if pieces.size:
+        derivatives = [_trimmed_derivative(trajectory, order + k)[pieces, :, joints][:, :, None] for k in range(3)]
+        found = _newton_piece_peaks(derivatives, h[pieces])[:, 0]
+        np.maximum.at(peak, joints, found)
+    return peak
+
+
+def _trimmed_derivative(trajectory, order):
+    """Coefficients (S, d - order + 1, n) of the ``order``-th derivative, without the zero top powers."""
+    c = trajectory._derivative_coefficients[order] if order < 4 else trajectory._derivative(order)
+    return c[:, :max(trajectory.degree - order, 0) + 1]
+
+
+def _closed_form_piece_peaks(trajectory, order, h):
+    """Peak (S, n) of ``|q^(order)|`` on every piece whose ``order + 1``-th derivative has degree ≤ 2:
+    the larger of the piece's ends and the real roots of that derivative inside it."""
+    c = _trimmed_derivative(trajectory, order)
+    d = trajectory._derivative(order + 1)
+    d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2] if d.shape[1] > 2 else np.zeros_like(d[:, 0])
+    end = np.broadcast_to(h[:, None], d0.shape)
+    # stable quadratic roots (Numerical Recipes 5.6): q = -(d1 + sign(d1)·√disc) / 2, roots q / d2 and d0 / q
+    disc = np.maximum(d1 * d1 - 4.0 * d0 * d2, 0.0)
+    q = -0.5 * (d1 + np.copysign(np.sqrt(disc), d1))
+    peak = np.maximum(np.abs(c[:, 0]), np.abs(_joint_values(c, end)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for root in (q / d2, d0 / q):
+            # a non-real or out-of-piece root clipped into the piece is only another point of it
+            root = np.clip(np.nan_to_num(root, nan=0.0, posinf=0.0, neginf=0.0), 0.0, end)
+            peak = np.maximum(peak, np.abs(_joint_values(c, root)))
+    return peak
+
+
+def _newton_piece_peaks(c, h):
+    """Peak (S, n) of ``|f|`` per piece from the ascending coefficients (S, d + 1, n) of ``f``, ``f'`` and
+    ``f''`` (``c``, three arrays) over pieces of durations ``h`` ((S,), s): the largest of
+    ``PEAK_SAMPLES`` uniform samples, refined by Newton's method on ``f' = 0``."""
     tau = h[:, None] * np.linspace(0.0, 1.0, PEAK_SAMPLES)[None, :]
     values = np.abs(_piece_values(c[0], tau))  # (S, M, n)
     peak = values.max(axis=1)
@@ -190,8 +246,7 @@ def peak_magnitudes(trajectory, order):
         with np.errstate(invalid="ignore", divide="ignore"):
             step = np.where(np.abs(f2) > 0.0, f1 / np.where(f2 == 0.0, 1.0, f2), 0.0)
         t = np.clip(t - step, 0.0, h[:, None])
-    peak = np.maximum(peak, np.abs(_joint_values(c[0], t)))
-    return peak.max(axis=0)
+    return np.maximum(peak, np.abs(_joint_values(c[0], t)))
 
 
 def _joint_values(coefficients, t):

@@ -303,13 +303,15 @@ def _brake_pass(rows, delta, x_start):
     return np.array(x), np.array(u), n_int, float(delta[-1])
 
 
-def _tighten(solve_once, scale, n_intervals):
+def _tighten(solve_once, scale, n_intervals, changed_upto=None):
     """Solve → verify → tighten rounds shared by :func:`solve_fastest` and :func:`solve_brake`.
 
     ``solve_once(scale, changed_upto)`` solves on the rows of the current tightening scales (the
     intervals from ``changed_upto`` on are unchanged since the previous round; None in the first)
     and returns ``(grid, x, u, ratio)``, ``ratio`` ((I, 2)) the worst limit ratio inside each solved
     interval and its tightening target.
+    ``changed_upto`` (one past the last interval whose scale changed since ``solve_once``'s previous call,
+    None for a first call) lets the first round reuse that call's work.
     Intervals whose ratio exceeds ``1 + VERIFY_RTOL`` get their limits scaled down by
     ``ratio ** TIGHTEN_EXPONENT`` (or further, to where the collocation rows of the exceeded limit
     bind, see :func:`~industrial_motion.timing.grid.interval_ratio`) and the problem is solved again, at most ``MAX_TIGHTEN_ROUNDS`` times.
@@ -322,7 +324,6 @@ def _tighten(solve_once, scale, n_intervals):
     TimingError
         The limits are still exceeded beyond ``LIMIT_CHECK_RTOL`` after the last round.
     """
-    changed_upto = None
     streak = np.zeros(n_intervals)  # consecutive rounds each interval has been exceeded
     for rounds in range(1, MAX_TIGHTEN_ROUNDS + 1):
         sol_grid, x, u, ratio = solve_once(scale, changed_upto)
@@ -448,6 +449,42 @@ def solve_fastest(path, constraints, grid, x_start=0.0, x_end=0.0, u_first=None,
                 raise exc
         grid = np.sort(np.concatenate([grid, 0.5 * (grid[:-1] + grid[1:])]))
         scale = np.repeat(scale, 2)
+
+
+class FastestTiming:
+    """:func:`solve_fastest` from rest to rest, solved again and again on one path and grid as the
+    tightening scales of some intervals fall (the rounds of the jerk-limited timing): each solve reuses the
+    previous one's interval rows, controllable sets after the last changed interval, forward pass where it
+    rejoins, and verification of the intervals whose ``(x, u)`` did not change.
+
+    Parameters
+    ----------
+    path, constraints, grid : as :func:`solve_fastest`
+    """
+
+    def __init__(self, path, constraints, grid):
+        self.path, self.constraints, self.grid = path, constraints, grid
+        self._round = _FastestRound(path, constraints, grid, 0.0, 0.0, None)
+        self._scale = None  # scales of the round's last solve
+
+    def solve(self, scale=None):
+        """GridSolution for tightening scales ``scale`` ((N,), default 1); its grid is a refinement of
+        ``grid`` where a solve on it did not converge (:func:`solve_fastest`), and then this object
+        solves every later call from scratch."""
+        n = self.grid.shape[0] - 1
+        scale = np.ones(n) if scale is None else np.array(scale, dtype=float)
+        if self._round is not None:
+            changed_upto = None
+            if self._scale is not None:
+                changed = np.nonzero(scale != self._scale)[0]
+                changed_upto = int(changed[-1]) + 1 if changed.size else 0
+            try:
+                solution = _tighten(self._round, scale, n, changed_upto)
+                self._scale = solution.scale
+                return solution
+            except TimingError:
+                self._round = None
+        return solve_fastest(self.path, self.constraints, self.grid, scale=scale)
 
 
 def solve_brake(path, constraints, grid, x_start, scale=None):
