@@ -244,3 +244,69 @@ def test_program_becomes_a_plan_sequence_request(model):
         np.testing.assert_allclose(matrix_from_pose(msg.goal_pose.pose), item.request.base_M_goal, atol=1e-12)
     p = req.items[2].circ_aux_point
     np.testing.assert_allclose([p.x, p.y, p.z], items[2].request.aux_point)
+
+
+def _program(q0, rows):
+    """Items from (type, goal position m, goal rotation vector rad, blend radius m) rows, the first from ``q0``."""
+    from scipy.spatial.transform import Rotation
+    items = []
+    for k, (kind, p, rotvec, radius) in enumerate(rows):
+        goal = np.eye(4)
+        goal[:3, :3], goal[:3, 3] = Rotation.from_rotvec(rotvec).as_matrix(), p
+        items.append(SequenceItem(MotionRequest(kind, np.array(q0) if k == 0 else None, base_M_goal=goal,
+                                                tcp_speed=0.25), radius))
+    return items
+
+
+# random programs of test/bench/sequence_bench.py (seed 0) that found three defects
+PTP_LIN_BULGE = ([0.8774426138524964, 0.30013754241449336, 0.059649695298455485, -0.43949462338753803,
+                  1.2968581182227006, 0.00300515390572631],
+                 [(MotionType.PTP, [0.23419391205846724, 0.13580175003468628, 0.4436434747942532],
+                   [-1.229068046117033, 2.6795982801009046, -0.6055330220631542], 0.05713266611080182),
+                  (MotionType.LIN, [0.17685856917165782, -0.0044664208848000375, 0.3857504748448003],
+                   [-1.3140152293144332, 2.651032369572405, -0.6134887224839131], 0.05951135370750826),
+                  (MotionType.PTP, [0.21661299872146766, 0.035622636126144434, 0.5053407820623077],
+                   [-1.3437459566103305, 2.6403958691943705, -0.6161718694381783], 0.0)])
+TIGHT_LIN_BLEND = ([-0.5763673017723681, 0.19994980168451565, 0.12136075413557096, 0.5407293425781384,
+                    0.8954607865273747, -0.9458801706577673],
+                   [(MotionType.LIN, [0.43110381221982447, -0.11291133994789235, 0.4657355559719579],
+                     [0.09733790568116746, 2.5660313214376913, 0.20896558540193852], 0.005861245857184437),
+                    (MotionType.LIN, [0.28420950043807075, -0.2021451519384806, 0.5205925673532859],
+                     [0.15591123442149057, 2.5655458321475417, 0.22616499808691973], 0.04496558250063283),
+                    (MotionType.LIN, [0.3669972897808262, -0.1581474178040406, 0.5551626484941993],
+                     [-0.07230518665991793, 2.560976307825987, 0.15869770852726847], 0.0)])
+PTP_VERTEX_NEAR_BLEND = ([-0.8847153597087509, 0.23275006336148324, 0.2615788756555592, 0.018446507600271334,
+                          0.629181281600413, -0.6133786406465509],
+                         [(MotionType.PTP, [0.13569141369236515, -0.3795534777138819, 0.5189831385911694],
+                           [0.41315223912648164, 2.742178924742536, -0.4113735387905598], 0.0614652120494837),
+                          (MotionType.LIN, [0.12171627874066668, -0.32607642386524144, 0.6438893178218256],
+                           [0.724494261679109, 2.6521587855170177, -0.34961093838836693], 0.019257768442696856),
+                          (MotionType.PTP, [0.01608592386539813, -0.22709564334096222, 0.6907553520100909],
+                           [0.6469371997400384, 2.6779232094927123, -0.36557213489786794], 0.026819994538661476),
+                          (MotionType.LIN, [0.0874029294543075, -0.19718485864783186, 0.5168173926383143],
+                           [0.6781513899823788, 2.6678280078275973, -0.35919553376704644], 0.06606581074739053),
+                          (MotionType.PTP, [-0.03615995864409481, -0.21525183491046512, 0.5940173175741577],
+                           [0.3507032441846733, 2.7560570371085262, -0.4230415932259161], 0.05030932385725318),
+                          (MotionType.LIN, [-0.09122359935132847, -0.174991894618163, 0.6825951743678529],
+                           [0.08829310105979103, 2.7998716584990238, -0.46957073791358783], 0.0)])
+
+
+def test_a_joint_space_blend_keeps_the_tcp_in_its_sphere_between_its_samples_too(model, planner):
+    # accepted on its samples, this PTP-LIN blend's TCP went 18 µm beyond its 57 mm sphere on the 1 kHz result
+    # (GuaranteeViolated): the sphere is now checked on a denser sampling of the Bézier
+    plan = planner.plan(_program(*PTP_LIN_BULGE))
+    assert_guarantees(model, plan)
+    assert len(plan.guarantees.blends) == 2
+
+
+@pytest.mark.parametrize("program, worst", [(TIGHT_LIN_BLEND, 1.3), (PTP_VERTEX_NEAR_BLEND, 1.15)])
+def test_a_sharp_blend_or_short_knot_interval_costs_time_locally_not_a_multiple_of_the_stopped_sequence(
+        model, planner, program, worst):
+    # a 6 mm blend's jerk ratio of 1590 in the first round slowed 20 mm of path to 2.5 % of its speed (3.97 s
+    # against 1.93 s stopped at every junction); a PTP vertex 0.25 mrad from a blend's end made a knot interval
+    # whose narrow jerk peak (119x) the final uniform stretch paid for on the whole motion (16.7 s against 3.3 s)
+    q0, rows = program
+    blended = planner.plan(_program(q0, rows))
+    stopped = planner.plan(_program(q0, [row[:3] + (0.0,) for row in rows]))
+    assert_guarantees(model, blended)
+    assert blended.duration <= worst * stopped.duration

@@ -623,3 +623,18 @@ def test_warm_started_solves_equal_a_solve_from_scratch_as_interval_scales_fall(
         lo = int(rng.integers(0, grid.shape[0] - 40))
         factor[lo:lo + int(rng.integers(5, 40))] = rng.uniform(0.5, 0.99)
         scale = got.scale * factor
+
+
+def test_a_narrow_jerk_peak_between_the_rounds_samples_is_tightened_locally_not_by_a_uniform_stretch():
+    """A waypoint 0.2 mrad after another makes a knot interval whose q''' peaks far above its neighbours',
+    a peak narrower than the 1 ms samples of the tightening rounds; the 0.25 ms verification finds it, and
+    rounds of its own take it on there (the final uniform stretch alone paid for one such peak with 5x the
+    duration of a 3 s sequence; here 7.5x the path without the extra waypoint, now 1.45x: the spline's q‴ peak is
+    real, and ṡ must fall by its cube root where it lies)."""
+    q = random_path(5, k=6)
+    d = q[3] - q[2]
+    near = np.insert(q, 3, q[2] + 2e-4 * d / np.linalg.norm(d), axis=0)
+    plain = time_parameterize(q, JERK_LIMITS, jerk_limited=True)
+    tp = time_parameterize(near, JERK_LIMITS, jerk_limited=True)
+    assert_jerk_limited(tp.trajectory, VMAX, AMAX, JMAX)
+    assert tp.duration <= 1.6 * plain.duration

@@ -28,7 +28,7 @@ import numpy as np
 from industrial_motion.errors import InvalidInput, JointLimitViolation, MotionError, MoveItErrorCode, PathInvalid
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
-from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, curve_frame, cut_parameter
+from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, bezier5, curve_frame, cut_parameter
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
 from industrial_motion.planning.joint_path import BranchChange, PathInCollision, joint_path
@@ -46,8 +46,13 @@ CROSSING_BISECTIONS = 40
 JOINT_BLEND_SPEED = 1.0
 SHRINK = 0.8
 SHRINK_STEPS = 12
+#: A joint-space blend's TCP is checked against its sphere on this many times its samples.
+JOINT_BLEND_CHECK_FACTOR = 8
 #: Waypoints of a blend at which its speed bound is evaluated.
 BOUND_POINTS = 25
+#: A PTP vertex nearer a blend's entry / exit than this fraction of its other segment is left out (collision-checked):
+#: so short a knot interval made the path spline's third derivative peak 140x its neighbours' (a random program).
+MIN_PTP_SEGMENT_FRACTION = 0.05
 
 
 class SequenceError(InvalidInput):
@@ -299,8 +304,21 @@ class SequenceGeometry:
             rows.append(q_out)
         else:
             rows.extend(Q[first:last + 1])
-        positions = _distinct(np.array(rows))
+        positions = self._without_short_ends(_distinct(np.array(rows)), item.entry is not None, item.exit is not None)
         return Piece(item.label, item.index, False, positions, fk_batch(self.model, positions), np.inf)
+
+    def _without_short_ends(self, Q, entry, exit_):
+        """Q without the vertex next to the entry (exit) point where that first (last) segment is shorter than
+        MIN_PTP_SEGMENT_FRACTION of the next (previous) one, unless the shortened polyline collides."""
+        keep = np.ones(len(Q), dtype=bool)
+        step = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+        if entry and len(Q) > 2 and step[0] < MIN_PTP_SEGMENT_FRACTION * step[1]:
+            keep[1] = False
+        if exit_ and len(Q) > 2 and step[-1] < MIN_PTP_SEGMENT_FRACTION * step[-2]:
+            keep[-2] = False
+        if keep.all() or (self.scene is not None and self.scene.path_collision(Q[keep]) is not None):
+            return Q
+        return Q[keep]
 
     def cartesian_blend(self, a, b, q_start):
         """The Bézier blend from item ``a`` (exit) to item ``b`` (entry), solved by IK from ``q_start``."""
@@ -325,7 +343,10 @@ class SequenceGeometry:
         for _ in range(SHRINK_STEPS):
             blend = JointBlend.between(q_a, tangent_a, q_b, tangent_b, speed, self.config.max_angle_step / 4.0)
             poses = fk_batch(self.model, blend.positions)
-            if np.max(np.linalg.norm(poses[:, :3, 3] - junction, axis=1)) <= a.radius * (1.0 + 1e-9):
+            # checked between the samples too: there the TCP bulged out by up to 18 µm of a 57 mm radius (measured)
+            dense = bezier5(blend.control, np.linspace(0.0, 1.0, JOINT_BLEND_CHECK_FACTOR * len(blend.positions)))
+            far = np.max(np.linalg.norm(fk_batch(self.model, dense)[:, :3, 3] - junction, axis=1))
+            if far <= a.radius * (1.0 + 1e-9):
                 break
             speed *= SHRINK
         else:

@@ -38,7 +38,7 @@ from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajecto
                                                  sample_at_period, sample_times, stack_samples)
 
 #: Rounds of verify → tighten → solve again before the final uniform time stretch.
-JERK_ROUNDS = 6
+JERK_ROUNDS = 10
 #: Sampling period of the check of every limit in the tightening rounds, s.
 WINDOW_FACTOR = 2.0
 ROUND_PERIOD = 1e-3
@@ -47,6 +47,12 @@ ROUND_PERIOD = 1e-3
 ROUND_MARGIN = 3e-3
 #: Smallest relative tightening of an interval whose window exceeds a limit in a round.
 ROUND_STEP = 0.01
+#: Smallest tightening factor of one round (a larger excess is taken on over several rounds).
+ROUND_FLOOR = 0.1
+#: A ratio beyond this between the rounds' samples (at VERIFY_PERIOD) gets tightening rounds of its own
+#: instead of the final uniform stretch, which would slow the whole motion for one narrow peak (a
+#: jerk ratio of 119 over 0.25 ms stretched a 3.0 s sequence to 16.7 s).
+PEAK_ROUND_TRIGGER = 1.05
 #: Sampling period of the final verification of every limit on the smoothed trajectory, s.
 VERIFY_PERIOD = 2.5e-4
 #: Relative margin kept below every limit by the final time stretch (covers peaks between the
@@ -234,36 +240,65 @@ def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, 
     window = smoothing_window(max_acceleration, max_jerk)
     scale = None
     timing = FastestTiming(path, constraints, grid)  # warm-started from round to round
+    period = ROUND_PERIOD
     for _ in range(JERK_ROUNDS):
         if timing.grid.shape != grid.shape:
             timing = FastestTiming(path, constraints, grid)
         solution = timing.solve(scale)
         grid = solution.grid  # (halved where the solve needed it)
         traj = SmoothedPathTrajectory(path, solution, window)
-        t, speed, acc, jerk = limit_ratios(traj, constraints, max_jerk, ROUND_PERIOD)
-        # each kind of limit scales with a tightening λ of the intervals the window drew from as
-        # speed λ, acceleration λ..λ², jerk λ..λ³. Speeds (a cruise at a limit stays one) get exactly
-        # λ = 1 / ratio; accelerations and jerks λ = 1 / √ratio with a margin and at least ROUND_STEP.
-        # 1 / ratio, exact for the λ-terms, over-tightened the curvature terms (q″ṡ², q‴ṡ³) of sharp
-        # blends by up to the ratio itself (a jerk ratio of 2142 in one round: a 2.9 s sequence took
-        # 94 s); 1 / ∛ratio under-tightened the λ-terms and left them to the final uniform stretch
-        # (6.8x the acceleration-only duration on a random path); √ measured best on both benches
-        fast = speed > 1.0 + LIMIT_CHECK_RTOL
-        steep = np.maximum(acc, jerk) > 1.0 - ROUND_MARGIN
-        over = fast | steep
-        if not over.any():
+        ratios = limit_ratios(traj, constraints, max_jerk, period)
+        fast, steep = _over_in_round(*ratios[1:], period)
+        if not (fast | steep).any() and period == ROUND_PERIOD:
+            # clean on the rounds' samples: look between them. What is left there is the final uniform
+            # stretch's, unless a narrow peak (a knot interval far shorter than its neighbours) stands out
+            period = VERIFY_PERIOD
+            ratios = limit_ratios(traj, constraints, max_jerk, period)
+            fast, steep = _over_in_round(*ratios[1:], period)
+        if not (fast | steep).any():
             break
-        lam = np.ones(t.shape[0])
-        lam[fast] = (1.0 - LIMIT_CHECK_RTOL) / speed[fast]
-        need = np.sqrt(np.maximum(np.maximum(acc, jerk), 0.0))
-        lam[steep] = np.minimum(lam[steep], np.minimum((1.0 - ROUND_MARGIN) / need[steep], 1.0 - ROUND_STEP))
-        intervals = window_intervals(traj, t[over], solution.grid)
-        per_sample = np.repeat(lam[over], _window_counts(traj, t[over], solution.grid))
-        factor = np.ones(grid.shape[0] - 1)
-        np.minimum.at(factor, intervals, per_sample)
-        scale = solution.scale * factor
-    traj = traj.with_stretch(stretch_for(*limit_ratios(traj, constraints, max_jerk)[1:]))
+        scale = solution.scale * _round_tightening(traj, solution.grid, *ratios, fast, steep)
+    if period != VERIFY_PERIOD:
+        ratios = limit_ratios(traj, constraints, max_jerk)
+    traj = traj.with_stretch(stretch_for(*ratios[1:]))
     return _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk), solution
+
+
+def _over_in_round(speed, acc, jerk, period):
+    """Samples (two bool (M,) arrays: too fast, too steep) that a tightening round takes on. On the
+    rounds' own samples (``ROUND_PERIOD``): a speed beyond its limit, an acceleration or jerk within
+    ``ROUND_MARGIN`` of it; between them (``VERIFY_PERIOD``): only ratios beyond ``PEAK_ROUND_TRIGGER``."""
+    if period == ROUND_PERIOD:
+        return speed > 1.0 + LIMIT_CHECK_RTOL, np.maximum(acc, jerk) > 1.0 - ROUND_MARGIN
+    return speed > PEAK_ROUND_TRIGGER, np.maximum(acc, jerk) > PEAK_ROUND_TRIGGER
+
+
+def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
+    """Factors (N,) ≤ 1 on the tightening scales of the grid intervals that the samples ``fast | steep``
+    drew from.
+
+    Each kind of limit scales with a tightening λ of the intervals the window drew from as speed λ,
+    acceleration λ..λ², jerk λ..λ³. Speeds (a cruise at a limit stays one) get exactly λ = 1 / ratio;
+    accelerations and jerks λ = 1 / √ratio with a margin, at least ROUND_STEP and at most down to
+    ROUND_FLOOR in one round. 1 / ratio, exact for the λ-terms, over-tightened the curvature terms
+    (q″ṡ², q‴ṡ³) of sharp blends by up to the ratio itself (a jerk ratio of 2142 in one round: a 2.9 s
+    sequence took 94 s); 1 / ∛ratio under-tightened the λ-terms and left them to the final uniform
+    stretch (6.8x the acceleration-only duration on a random path); √ measured best on both benches.
+    Without the floor a jerk ratio of 1590 at a 6 mm blend slowed some 20 mm of path around it to 2.5 %
+    of its speed (a 1.9 s sequence took 4.0 s): at full speed the window spans far more path than it
+    does once the motion there is slow.
+    """
+    over = fast | steep
+    lam = np.ones(t.shape[0])
+    lam[fast] = (1.0 - LIMIT_CHECK_RTOL) / speed[fast]
+    need = np.sqrt(np.maximum(np.maximum(acc, jerk), 0.0))
+    lam[steep] = np.minimum(lam[steep], np.maximum(np.minimum((1.0 - ROUND_MARGIN) / need[steep], 1.0 - ROUND_STEP),
+                                                   ROUND_FLOOR))
+    intervals = window_intervals(traj, t[over], grid)
+    per_sample = np.repeat(lam[over], _window_counts(traj, t[over], grid))
+    factor = np.ones(grid.shape[0] - 1)
+    np.minimum.at(factor, intervals, per_sample)
+    return factor
 
 
 def _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk):
