@@ -729,3 +729,16 @@ def test_a_goal_started_late_within_start_timeout_succeeds():
     gid = run.ex.submit(quintic_goal([0.3, 0.0, 0.0], T=0.5), run.cycle)
     run.step(1500)
     assert [(o.goal_id, o.status) for o in run.outcomes] == [(gid, GoalStatus.SUCCEEDED)]
+
+
+def test_the_peak_search_of_a_joint_that_barely_moves_finds_roots_without_a_floating_point_warning():
+    # a cubic whose coefficients are all tiny (round-off of a joint at rest) underflowed a² and a³ to 0:
+    # "invalid value encountered in divide" in the trajectory server's log, NaN roots in its limit check
+    import warnings
+    from industrial_motion.execution.validation import _real_roots
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tiny = _real_roots(np.array([[0.0, 0.0, 0.0, 1e-120], [0.0, 0.0, 1e-200, 1e-170]]))
+        cubic = _real_roots(np.array([[-6.0, 11.0, -6.0, 1.0]]) * 1e-150)
+    assert tiny[0, 0] == 0.0 and np.isclose(tiny[1, 0], -1e-30, rtol=1e-9, atol=0.0)
+    np.testing.assert_allclose(np.sort(cubic[0]), [1.0, 2.0, 3.0], rtol=1e-12)

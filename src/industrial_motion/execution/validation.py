@@ -172,10 +172,12 @@ def _real_roots(c):
     """Real roots of polynomials with ascending coefficients ``c`` ((R, 3) quadratics or (R, 4)
     cubics), as (R, 3) with NaN where there is none. Closed forms (quadratic formula; Cardano /
     trigonometric for the cubic), polished by two Newton steps; a vanishing leading coefficient
-    falls back to the lower degree."""
+    falls back to the lower degree. Each polynomial is divided by its largest coefficient first (the
+    roots stay): the powers of a tiny leading coefficient (a joint that barely moves) underflowed to 0."""
     c = np.asarray(c, dtype=float)
     roots = np.full((c.shape[0], 3), np.nan)
-    scale = np.max(np.abs(c), axis=1) + 1e-300
+    c = c / (np.max(np.abs(c), axis=1) + 1e-300)[:, None]
+    scale = np.ones(c.shape[0])
     if c.shape[1] == 4:
         cubic = np.abs(c[:, 3]) > 1e-9 * scale
         a, b, cc, d = (c[cubic, i] for i in (3, 2, 1, 0))

@@ -491,10 +491,12 @@ class SequencePlanner:
         piece = (geo.ptp_piece(cur) if not cur.cartesian else
                  None if u0 >= u1 else geo.cartesian_piece(cur, u0, u1, q))
         if piece is None:
+            length = f", {cur.path.length:.4g} m long" if cur.cartesian else ""
             raise named(OverlappingBlendRadii(
-                f"its blend radius {cur.radius} m and the blend radius {prev.radius} m of {prev.label} overlap on "
-                f"its path (their sum must stay below the item's length)"), f"{prev.label} and {cur.label}",
-                cur.index)
+                f"the blend spheres at both ends of {cur.label} overlap on its path{length}: radius {prev.radius} m "
+                f"at its start (the blend with {prev.label}) plus {cur.radius} m at its goal is "
+                f"{prev.radius + cur.radius:.4g} m, which must stay below the path's length"),
+                f"{prev.label} and {cur.label}", cur.index)
         return piece
 
     def _blend(self, geo, a, b, before, q_junction):
