@@ -23,8 +23,9 @@ into an S-curve, its duration grows by ``T`` per rest-to-rest piece, as the time
 profile grows by about ``a / j``). The average does not know the limits, so every limit (joint velocity,
 acceleration, jerk and the Cartesian constraints) is verified on the result every
 ``VERIFY_PERIOD``; where one is exceeded, the limits of the grid intervals the window drew from are
-tightened and the acceleration-only timing is solved again (at most ``JERK_ROUNDS`` times), and a
-last uniform time stretch by ``k`` (velocities ÷ k, accelerations ÷ k², jerks ÷ k³) makes the
+tightened and the acceleration-only timing is solved again (at most ``JERK_ROUNDS`` times: on samples
+every ``ROUND_PERIOD``, then on the ``VERIFY_PERIOD`` samples for a narrow peak beyond
+``PEAK_ROUND_TRIGGER``), and a last uniform time stretch by ``k`` (velocities ÷ k, accelerations ÷ k², jerks ÷ k³) makes the
 remaining excess zero. Last, the quintics that the fine interpolation draws through the samples
 every ``FINE_PERIOD`` are checked for their true peaks between samples
 (:func:`~industrial_motion.timing.spline.peak_magnitudes`), stretching further where they exceed.
