@@ -177,9 +177,8 @@ def _real_roots(c):
     c = np.asarray(c, dtype=float)
     roots = np.full((c.shape[0], 3), np.nan)
     c = c / (np.max(np.abs(c), axis=1) + 1e-300)[:, None]
-    scale = np.ones(c.shape[0])
     if c.shape[1] == 4:
-        cubic = np.abs(c[:, 3]) > 1e-9 * scale
+        cubic = np.abs(c[:, 3]) > 1e-9
         a, b, cc, d = (c[cubic, i] for i in (3, 2, 1, 0))
         p = (3 * a * cc - b * b) / (3 * a * a)
         q = (2 * b ** 3 - 9 * a * b * cc + 27 * a * a * d) / (27 * a ** 3)
@@ -202,7 +201,7 @@ def _real_roots(c):
         rest = ~cubic
         roots[rest, :2] = _real_roots(c[rest, :3])[:, :2]
         return roots
-    quadratic = np.abs(c[:, 2]) > 1e-9 * scale
+    quadratic = np.abs(c[:, 2]) > 1e-9
     a, b, cc = c[:, 2], c[:, 1], c[:, 0]
     disc = b * b - 4 * a * cc
     ok = quadratic & (disc >= 0)
@@ -210,7 +209,7 @@ def _real_roots(c):
     den = np.where(ok, 2 * a, 1.0)
     roots[ok, 0] = ((-b - sq) / den)[ok]
     roots[ok, 1] = ((-b + sq) / den)[ok]
-    linear = ~quadratic & (np.abs(b) > 1e-9 * scale)
+    linear = ~quadratic & (np.abs(b) > 1e-9)
     roots[linear, 0] = -cc[linear] / b[linear]
     return roots
 

@@ -192,9 +192,11 @@ def stretch_for(speed, acc, jerk):
 
 def window_intervals(traj, t, grid):
     """Grid intervals (flat (P,) int array, with repeats) that the moving average drew from at
-    times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``."""
+    times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``;
+    and the count of them per sample ((M,) int array, summing to P)."""
     lo, counts = _window_span(traj, t, grid)
-    return np.repeat(lo, counts) + np.concatenate([np.arange(c) for c in counts]) if counts.size else lo
+    flat = np.repeat(lo, counts) + np.concatenate([np.arange(c) for c in counts]) if counts.size else lo
+    return flat, counts
 
 
 def _window_span(traj, t, grid):
@@ -208,10 +210,6 @@ def _window_span(traj, t, grid):
     lo = np.clip(np.searchsorted(grid, s_lo, side="right") - 1, 0, grid.shape[0] - 2)
     hi = np.clip(np.searchsorted(grid, s_hi, side="left"), lo + 1, grid.shape[0] - 1)
     return lo, hi - lo
-
-
-def _window_counts(traj, t, grid):
-    return _window_span(traj, t, grid)[1]
 
 
 def smoothing_window(max_acceleration, max_jerk):
@@ -243,10 +241,7 @@ def solve_jerk_limited(path, constraints, grid, max_velocity, max_acceleration, 
     timing = FastestTiming(path, constraints, grid)  # warm-started from round to round
     period = ROUND_PERIOD
     for _ in range(JERK_ROUNDS):
-        if timing.grid.shape != grid.shape:
-            timing = FastestTiming(path, constraints, grid)
-        solution = timing.solve(scale)
-        grid = solution.grid  # (halved where the solve needed it)
+        solution = timing.solve(scale)  # (on a halved grid where the solve needed it)
         traj = SmoothedPathTrajectory(path, solution, window)
         ratios = limit_ratios(traj, constraints, max_jerk, period)
         fast, steep = _over_in_round(*ratios[1:], period)
@@ -295,8 +290,8 @@ def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
     need = np.sqrt(np.maximum(np.maximum(acc, jerk), 0.0))
     lam[steep] = np.minimum(lam[steep], np.maximum(np.minimum((1.0 - ROUND_MARGIN) / need[steep], 1.0 - ROUND_STEP),
                                                    ROUND_FLOOR))
-    intervals = window_intervals(traj, t[over], grid)
-    per_sample = np.repeat(lam[over], _window_counts(traj, t[over], grid))
+    intervals, counts = window_intervals(traj, t[over], grid)
+    per_sample = np.repeat(lam[over], counts)
     factor = np.ones(grid.shape[0] - 1)
     np.minimum.at(factor, intervals, per_sample)
     return factor

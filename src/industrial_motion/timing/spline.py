@@ -206,17 +206,21 @@ def peak_magnitudes(trajectory, order):
     return peak
 
 
+def _cached_derivative(trajectory, order):
+    """Coefficients (S, d + 1, n) of the ``order``-th derivative (those of orders 0-3 are kept by the trajectory)."""
+    return trajectory._derivative_coefficients[order] if order < 4 else trajectory._derivative(order)
+
+
 def _trimmed_derivative(trajectory, order):
     """Coefficients (S, d - order + 1, n) of the ``order``-th derivative, without the zero top powers."""
-    c = trajectory._derivative_coefficients[order] if order < 4 else trajectory._derivative(order)
-    return c[:, :max(trajectory.degree - order, 0) + 1]
+    return _cached_derivative(trajectory, order)[:, :max(trajectory.degree - order, 0) + 1]
 
 
 def _closed_form_piece_peaks(trajectory, order, h):
     """Peak (S, n) of ``|q^(order)|`` on every piece whose ``order + 1``-th derivative has degree ≤ 2:
     the larger of the piece's ends and the real roots of that derivative inside it."""
     c = _trimmed_derivative(trajectory, order)
-    d = trajectory._derivative(order + 1)
+    d = _cached_derivative(trajectory, order + 1)
     d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2] if d.shape[1] > 2 else np.zeros_like(d[:, 0])
     end = np.broadcast_to(h[:, None], d0.shape)
     # stable quadratic roots (Numerical Recipes 5.6): q = -(d1 + sign(d1)·√disc) / 2, roots q / d2 and d0 / q

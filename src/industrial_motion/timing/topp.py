@@ -468,23 +468,25 @@ class FastestTiming:
         self._scale = None  # scales of the round's last solve
 
     def solve(self, scale=None):
-        """GridSolution for tightening scales ``scale`` ((N,), default 1); its grid is a refinement of
-        ``grid`` where a solve on it did not converge (:func:`solve_fastest`), and then this object
-        solves every later call from scratch."""
+        """GridSolution for tightening scales ``scale`` ((N,) on :attr:`grid`, default 1). Where a solve
+        does not converge, :func:`solve_fastest` solves on a refinement of the grid, and :attr:`grid`
+        becomes that refinement (the next ``scale`` is on it: the solution's scales times factors)."""
         n = self.grid.shape[0] - 1
         scale = np.ones(n) if scale is None else np.array(scale, dtype=float)
-        if self._round is not None:
-            changed_upto = None
-            if self._scale is not None:
-                changed = np.nonzero(scale != self._scale)[0]
-                changed_upto = int(changed[-1]) + 1 if changed.size else 0
-            try:
-                solution = _tighten(self._round, scale, n, changed_upto)
-                self._scale = solution.scale
-                return solution
-            except TimingError:
-                self._round = None
-        return solve_fastest(self.path, self.constraints, self.grid, scale=scale)
+        changed_upto = None
+        if self._scale is not None:
+            changed = np.nonzero(scale != self._scale)[0]
+            changed_upto = int(changed[-1]) + 1 if changed.size else 0
+        try:
+            solution = _tighten(self._round, scale, n, changed_upto)
+        except TimingError:
+            solution = solve_fastest(self.path, self.constraints, self.grid, scale=scale)
+            self.grid = solution.grid
+            self._round = _FastestRound(self.path, self.constraints, self.grid, 0.0, 0.0, None)
+            self._scale = None
+            return solution
+        self._scale = solution.scale
+        return solution
 
 
 def solve_brake(path, constraints, grid, x_start, scale=None):
