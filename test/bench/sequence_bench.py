@@ -16,7 +16,10 @@ strictly increasing stamps); the minimum TCP speed in each blend ÷ the programm
 allow no more at that point); the cycle time blended vs stopped at every junction; the planning time of 4-item
 LIN/CIRC sequences (median, p95).
 
-Usage: test/bench/sequence_bench.py [--n 1000] [--seed 0] [--timing-n 40]
+The process keeps freed memory for reuse, as the motion_planner node does (industrial_motion.process_memory);
+--malloc-defaults measures with glibc's defaults.
+
+Usage: test/bench/sequence_bench.py [--n 1000] [--seed 0] [--timing-n 40] [--malloc-defaults]
 """
 import argparse
 import collections
@@ -31,6 +34,7 @@ from industrial_motion.model.robot import load_robot_by_name
 from industrial_motion.planning.collision import CollisionScene
 from industrial_motion.planning.generators import AuxMode, MotionRequest, MotionType
 from industrial_motion.planning.sequence import SequenceItem, SequencePlanner
+from industrial_motion.process_memory import keep_freed_memory
 
 MIXES = {"LIN/LIN": (MotionType.LIN, MotionType.LIN), "LIN/CIRC": (MotionType.LIN, MotionType.CIRC),
          "CIRC/LIN": (MotionType.CIRC, MotionType.LIN), "PTP/LIN": (MotionType.PTP, MotionType.LIN)}
@@ -186,7 +190,10 @@ def main():
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timing-n", type=int, default=40)
+    parser.add_argument("--malloc-defaults", action="store_true",
+                        help="leave glibc's malloc thresholds alone (the planner node sets them: process_memory)")
     args = parser.parse_args()
+    print("malloc:", "glibc defaults" if args.malloc_defaults else keep_freed_memory())
     report(run(args.n, args.seed, args.timing_n))
 
 

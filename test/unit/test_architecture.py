@@ -12,6 +12,7 @@ PACKAGE_DIR = os.path.join(os.path.dirname(__file__), "..", "..", "src", "indust
 MAY_IMPORT = {
     "": set(),  # the package's __init__
     "errors": set(),
+    "process_memory": set(),
     "model": {"errors"},
     "timing": {"model", "errors"},
     "planning": {"timing", "model", "errors"},

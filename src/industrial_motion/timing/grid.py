@@ -183,12 +183,13 @@ def _rows_to_bounds(A, B, LO, HI):
     finite_up = np.isfinite(gamma)
     lo_cols = np.nonzero(finite_lo.any(axis=0))[0]
     up_cols = np.nonzero(finite_up.any(axis=0))[0]
-    # pairs (lower k, upper l): alpha_k - beta_k x ≤ gamma_l - beta_l x
-    slope = beta[:, None, up_cols] - beta[:, lo_cols, None]
-    gap = gamma[:, None, up_cols] - alpha[:, lo_cols, None]
-    valid = finite_lo[:, lo_cols, None] & finite_up[:, None, up_cols] & (slope > PIVOT_EPS)
+    # pairs (lower k, upper l): alpha_k - beta_k x ≤ gamma_l - beta_l x; an infinite bound makes the gap +inf
+    # (alpha < +inf, gamma > -inf), so only the slope selects the pairs that cap x
+    beta_l, beta_u = beta[:, lo_cols], beta[:, up_cols]
+    slope = beta_u[:, None, :] - beta_l[:, :, None]
     with np.errstate(invalid="ignore", divide="ignore"):
-        pair_cap = np.where(valid, gap / np.where(valid, slope, 1.0), np.inf)
+        pair_cap = (gamma[:, up_cols][:, None, :] - alpha[:, lo_cols][:, :, None]) / slope
+    pair_cap[slope <= PIVOT_EPS] = np.inf
     if pair_cap.size:
         x_cap = np.minimum(x_cap, pair_cap.reshape(pair_cap.shape[0], -1).min(axis=1))
     return IntervalRows(alpha, np.where(finite_lo, beta, 0.0), gamma, np.where(finite_up, beta, 0.0),
