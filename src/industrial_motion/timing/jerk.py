@@ -22,7 +22,7 @@ classic construction of a jerk-limited profile (a box filter turns a trapezoidal
 into an S-curve, its duration grows by ``T`` per rest-to-rest piece, as the time-optimal jerk-limited
 profile grows by about ``a / j``). The average does not know the limits, so every limit (joint velocity,
 acceleration, jerk and the Cartesian constraints) is verified on the result every
-``VERIFY_PERIOD``; where one is exceeded, the limits of the grid intervals the window drew from are
+``VERIFY_PERIOD``; where one is exceeded, the limits of the grid intervals the window draws from there are
 tightened and the acceleration-only timing is solved again (at most ``JERK_ROUNDS`` times: on samples
 every ``ROUND_PERIOD``, then on the ``VERIFY_PERIOD`` samples for a narrow peak beyond
 ``PEAK_ROUND_TRIGGER``), and a last uniform time stretch by ``k`` (velocities ÷ k, accelerations ÷ k², jerks ÷ k³) makes the
@@ -190,23 +190,30 @@ def stretch_for(speed, acc, jerk):
                np.cbrt(float(jerk.max(initial=0.0)) / goal))
 
 
-def window_intervals(traj, t, grid):
+def window_intervals(traj, t, grid, narrowing=None):
     """Grid intervals (flat (P,) int array, with repeats) that the moving average drew from at
-    times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``;
+    times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``,
+    or with ``narrowing`` ((M,), in (0, 1]) that span times ``narrowing`` around the sample's path point
+    ``s(t)``, the span the window covers once the motion there is ``narrowing`` times as fast;
     and the count of them per sample ((M,) int array, summing to P)."""
-    lo, counts = _window_span(traj, t, grid)
-    flat = np.repeat(lo, counts) + np.concatenate([np.arange(c) for c in counts]) if counts.size else lo
-    return flat, counts
+    lo, counts = _window_span(traj, t, grid, narrowing)
+    first = np.repeat(np.cumsum(counts) - counts, counts)  # position of each sample's first interval in flat
+    return np.repeat(lo, counts) + np.arange(first.shape[0]) - first, counts
 
 
-def _window_span(traj, t, grid):
-    """First grid interval (M,) and interval count (M,) of the path span each sample drew from."""
+def _window_span(traj, t, grid, narrowing=None):
+    """First grid interval (M,) and interval count (M,) of the path span each sample drew from (narrowed
+    as :func:`window_intervals` says)."""
     k = traj.stretch
     tl = (t - traj.start_time) / k
     piece = np.clip(np.searchsorted(traj._piece_start, tl, side="right") - 1, 0, traj._piece_start.shape[0] - 1)
     tau = tl - traj._piece_start[piece]
-    s_hi = traj._extended(piece, tau)[1]
-    s_lo = traj._extended(piece, tau - traj.window)[1]
+    area_hi, s_hi = traj._extended(piece, tau)[:2]
+    area_lo, s_lo = traj._extended(piece, tau - traj.window)[:2]
+    if narrowing is not None:
+        s_mid = (area_hi - area_lo) / traj.window  # s(t), as path_state
+        half = 0.5 * (s_hi - s_lo) * narrowing
+        s_lo, s_hi = np.maximum(s_lo, s_mid - half), np.minimum(s_hi, s_mid + half)
     lo = np.clip(np.searchsorted(grid, s_lo, side="right") - 1, 0, grid.shape[0] - 2)
     hi = np.clip(np.searchsorted(grid, s_hi, side="left"), lo + 1, grid.shape[0] - 1)
     return lo, hi - lo
@@ -282,7 +289,12 @@ def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
     stretch (6.8x the acceleration-only duration on a random path); √ measured best on both benches.
     Without the floor a jerk ratio of 1590 at a 6 mm blend slowed some 20 mm of path around it to 2.5 %
     of its speed (a 1.9 s sequence took 4.0 s): at full speed the window spans far more path than it
-    does once the motion there is slow.
+    does once the motion there is slow. For the same reason the intervals tightened by λ are those the window
+    will draw from at the reduced speed, λ times its span around the sample's path point
+    (:func:`window_intervals` with ``narrowing``), not the whole span it drew from at the current speed: that
+    slowed some 40 mm around each 10 mm blend of a zig-zag with 160° corners to a tenth of its speed (5.33 s
+    blended, 3.04 s stopped at every corner; 3.31 s with the narrowed span; 1,000 random sequences 1,369 s
+    → 1,299 s, the 103 paths of the jerk benchmark 1.1101 → 1.1087 of the acceleration-only duration).
     """
     over = fast | steep
     lam = np.ones(t.shape[0])
@@ -290,7 +302,7 @@ def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
     need = np.sqrt(np.maximum(np.maximum(acc, jerk), 0.0))
     lam[steep] = np.minimum(lam[steep], np.maximum(np.minimum((1.0 - ROUND_MARGIN) / need[steep], 1.0 - ROUND_STEP),
                                                    ROUND_FLOOR))
-    intervals, counts = window_intervals(traj, t[over], grid)
+    intervals, counts = window_intervals(traj, t[over], grid, lam[over])
     per_sample = np.repeat(lam[over], counts)
     factor = np.ones(grid.shape[0] - 1)
     np.minimum.at(factor, intervals, per_sample)
