@@ -1,6 +1,7 @@
 """Motion sequences: Pilz's radius rules, blends inside their spheres, stops, branch and limit errors naming the item."""
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from industrial_motion.errors import JointLimitViolation, MoveItErrorCode, PathInvalid
 from industrial_motion.model.kinematics import fk, solve_ik
@@ -248,7 +249,6 @@ def test_program_becomes_a_plan_sequence_request(model):
 
 def _program(q0, rows):
     """Items from (type, goal position m, goal rotation vector rad, blend radius m) rows, the first from ``q0``."""
-    from scipy.spatial.transform import Rotation
     items = []
     for k, (kind, p, rotvec, radius) in enumerate(rows):
         goal = np.eye(4)
@@ -299,13 +299,28 @@ def test_a_joint_space_blend_keeps_the_tcp_in_its_sphere_between_its_samples_too
     assert len(plan.guarantees.blends) == 2
 
 
-@pytest.mark.parametrize("program, worst", [(TIGHT_LIN_BLEND, 1.3), (PTP_VERTEX_NEAR_BLEND, 1.15)])
+def _zigzag(model):
+    """Three LINs of 100 mm turning by 160° at both corners, 10 mm blends (a new user's program)."""
+    q0 = [0.0, 0.3, 0.3, 0.0, 0.9, 0.0]
+    pose, rows = fk(model, np.array(q0)), []
+    for k in range(3):
+        pose = pose.copy()
+        pose[:3, 3] += [0.1 * np.sin(np.deg2rad(10.0)), (-1) ** k * 0.1 * np.cos(np.deg2rad(10.0)), 0.0]
+        rows.append((MotionType.LIN, pose[:3, 3].copy(), Rotation.from_matrix(pose[:3, :3]).as_rotvec(),
+                     0.01 if k < 2 else 0.0))
+    return q0, rows
+
+
+@pytest.mark.parametrize("program, worst", [(TIGHT_LIN_BLEND, 1.05), (PTP_VERTEX_NEAR_BLEND, 1.05), ("zigzag", 1.15)])
 def test_a_sharp_blend_or_short_knot_interval_costs_time_locally_not_a_multiple_of_the_stopped_sequence(
         model, planner, program, worst):
     # a 6 mm blend's jerk ratio of 1590 in the first round slowed 20 mm of path to 2.5 % of its speed (3.97 s
     # against 1.93 s stopped at every junction); a PTP vertex 0.25 mrad from a blend's end made a knot interval
-    # whose narrow jerk peak (119x) the final uniform stretch paid for on the whole motion (16.7 s against 3.3 s)
-    q0, rows = program
+    # whose narrow jerk peak (119x) the final uniform stretch paid for on the whole motion (16.7 s against 3.3 s).
+    # Then the rounds still tightened the whole path span the window drew from at full speed: 2.35 s against
+    # 1.93 s, 3.68 s against 3.33 s, and the zig-zag 2.55 s against 1.52 s stopped; the span at the reduced
+    # speed: 1.88, 3.31 and 1.64 s
+    q0, rows = _zigzag(model) if program == "zigzag" else program
     blended = planner.plan(_program(q0, rows))
     stopped = planner.plan(_program(q0, [row[:3] + (0.0,) for row in rows]))
     assert_guarantees(model, blended)
