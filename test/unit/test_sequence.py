@@ -104,9 +104,21 @@ def test_overlapping_radii_name_both_items(model, planner):
 
 def test_radius_larger_than_the_next_segment_names_the_item(model, planner):
     items = [lin(model, [0, 0.2, 0], 0.12, Q0), lin(model, [0, 0.2, -0.1], 0.0)]
-    with pytest.raises(BlendRadiusTooLarge, match=r"items\[1\] \(LIN\): blend radius 0.12 m") as err:
+    with pytest.raises(BlendRadiusTooLarge, match=r"items\[1\] \(LIN\): blend radius 0.12 m.* reaches 0.1 m from "
+                                                  r"it at most") as err:
         planner.plan(items)
     assert err.value.item == 1 and err.value.code == MoveItErrorCode.INVALID_MOTION_PLAN
+
+
+def test_radius_larger_than_a_ptp_reaches_names_the_item_and_its_reach(model, planner):
+    goal = Q0 + np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+    reach = np.linalg.norm(fk(model, goal)[:3, 3] - fk(model, Q0)[:3, 3])
+    items = [SequenceItem(MotionRequest(MotionType.PTP, Q0, goal_position=goal), 0.2),
+             lin(model, [0.0, 0.1, 0.0], 0.0, None)]
+    with pytest.raises(BlendRadiusTooLarge, match=rf"items\[0\] \(PTP\): blend radius 0.2 m.* reaches "
+                                                  rf"{reach:.4g} m from it at most") as err:
+        planner.plan(items)
+    assert err.value.item == 0
 
 
 def test_radius_rules_without_geometry(model, planner):

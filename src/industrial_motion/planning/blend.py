@@ -94,6 +94,15 @@ def cut_parameter(path, radius, at_end):
     return 1.0 - fraction if at_end else fraction
 
 
+def sphere_reach(path):
+    """Farthest distance (m) of a LIN / CIRC path from its end, which is its farthest from its start too: a
+    blend sphere about either end must be smaller for the path to leave it."""
+    curve = path.curve
+    if isinstance(curve, CircularArc):
+        return float(2.0 * curve.radius * np.sin(min(curve.angle, np.pi) / 2.0))
+    return float(curve.length)
+
+
 def _sampled(piece, max_step, max_angle_step, minimum=1):
     """Fill ``u`` and ``poses`` of a piece: uniform in u with steps of at most max_step / max_angle_step and at
     least ``minimum`` segments."""

@@ -28,13 +28,13 @@ import numpy as np
 from industrial_motion.errors import InvalidInput, JointLimitViolation, MotionError, MoveItErrorCode, PathInvalid
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
-from industrial_motion.planning.blend import CartesianBlend, JointBlend, PathPiece, bezier5, curve_frame, cut_parameter
+from industrial_motion.planning.blend import (CartesianBlend, JointBlend, PathPiece, bezier5, curve_frame, cut_parameter,
+                                              sphere_reach)
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
 from industrial_motion.planning.joint_path import BranchChange, PathInCollision, joint_path
-from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require
+from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require, speed_bound
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
-from industrial_motion.timing.grid import point_speed_cap
 from industrial_motion.timing.parameterize import time_parameterize
 from industrial_motion.timing.trajectory import JointTrajectory, TrajectorySamples, sample_at_period
 
@@ -48,8 +48,6 @@ SHRINK = 0.8
 SHRINK_STEPS = 12
 #: A joint-space blend's TCP is checked against its sphere on this many times its samples.
 JOINT_BLEND_CHECK_FACTOR = 8
-#: Waypoints of a blend at which its speed bound is evaluated.
-BOUND_POINTS = 25
 #: A PTP vertex nearer a blend's entry / exit than this fraction of its other segment is left out (collision-checked):
 #: so short a knot interval made the path spline's third derivative peak 140x its neighbours' (a random program).
 MIN_PTP_SEGMENT_FRACTION = 0.05
@@ -223,25 +221,26 @@ class SequenceGeometry:
         if radius == 0.0:
             return None
         if item.cartesian:
-            u = cut_parameter(item.path, radius, at_end)
+            u, reach = cut_parameter(item.path, radius, at_end), sphere_reach(item.path)
         else:
-            u = self._ptp_cut(item.waypoints, radius, at_end)
+            u, reach = self._ptp_cut(item.waypoints, radius, at_end)
         if u is None:
             where = "goal" if at_end else "start"
             raise named(BlendRadiusTooLarge(
-                f"blend radius {radius} m: the path does not leave the sphere of {radius} m about its {where} "
-                f"(make the radius smaller than the distance to the item's other end)"), item.label, item.index)
+                f"blend radius {radius} m: the path does not leave the sphere of {radius} m about its {where}, it "
+                f"reaches {reach:.4g} m from it at most (make the radius smaller than that)"), item.label, item.index)
         return u
 
     def _ptp_cut(self, Q, radius, at_end):
-        """(q, segment, tangent) where the PTP TCP crosses the sphere about its end (start), or None."""
+        """((q, segment, tangent) where the PTP TCP crosses the sphere about its end (start), or None; the
+        farthest TCP distance from that end, m)."""
         Q = Q[::-1] if at_end else Q
         centre = fk(self.model, Q[0])[:3, 3]
         dense, seg = _densify(Q, CROSSING_STEP)
         dist = np.linalg.norm(fk_batch(self.model, dense)[:, :3, 3] - centre, axis=1)
         outside = np.flatnonzero(dist >= radius)
         if outside.size == 0:
-            return None
+            return None, float(dist.max())
         i = int(outside[0])
         lo, hi = dense[i - 1], dense[i]  # inside .. outside
         for _ in range(CROSSING_BISECTIONS):
@@ -254,8 +253,8 @@ class SequenceGeometry:
         tangent = Q[segment + 1] - Q[segment]
         tangent = tangent / np.linalg.norm(tangent)
         if at_end:  # back to motion order: segment index of the original polyline, tangent along the motion
-            return hi, len(Q) - 2 - segment, -tangent
-        return hi, segment, tangent
+            return (hi, len(Q) - 2 - segment, -tangent), float(dist.max())
+        return (hi, segment, tangent), float(dist.max())
 
     # ------------------------------------------------------------------ pieces
     def cartesian_piece(self, item, u0, u1, q_start, label=None):
@@ -530,20 +529,11 @@ class SequencePlanner:
                                   jerk_limited=self.config.jerk_limited)
         if self.measure_speed_bounds:
             for p in {p for p, piece in enumerate(group) if piece.blend}:
-                group[p].speed_bound = _speed_bound(self.model, timed, timed.path.knots[owner == p])
+                group[p].speed_bound = speed_bound(self.model, timed, timed.path.knots[owner == p])
         samples = sample_at_period(timed.trajectory, self.config.output_period)
         s = timed.trajectory.path_state(samples.t)[0]
         interval = np.clip(np.searchsorted(timed.path.knots, s, side="right") - 1, 0, len(owner) - 2)
         return samples, owner[interval + 1], group, (vs, acs)
-
-
-def _speed_bound(model, timed, knots, points=BOUND_POINTS):
-    """Smallest TCP speed of the maximum velocity curve of ``timed`` at (up to ``points`` of) ``knots`` (rad)."""
-    s = knots[np.linspace(0, len(knots) - 1, min(points, len(knots))).astype(int)]
-    x_cap = np.array([point_speed_cap(timed.path, timed.constraints, s[i:i + 1]) for i in range(len(s))])
-    rate = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, timed.path(s))[:, :3], timed.path(s, 1)),
-                          axis=1)
-    return float(np.min(rate * np.sqrt(np.maximum(x_cap, 0.0))))
 
 
 def _check_branch(group):

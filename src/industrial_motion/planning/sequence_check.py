@@ -19,11 +19,14 @@ from industrial_motion.model.kinematics import fk_batch
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.planning.joint_path import DEFAULT_POSITION_TOLERANCE
 from industrial_motion.timing.constraints import CartesianConstraint, ConstraintRows
+from industrial_motion.timing.grid import point_speed_cap
 from industrial_motion.timing.trajectory import LimitCheck, TrajectorySamples, check_limits
 
 #: Relative round-off accepted on ``distance / radius`` inside a blend and on the joint position limits (rad).
 BLEND_RTOL = 1e-6
 POSITION_LIMIT_TOLERANCE = 1e-9
+#: Waypoints of a blend at which its speed bound is evaluated.
+BOUND_POINTS = 25
 
 
 class GuaranteeViolated(PathInvalid):
@@ -178,3 +181,13 @@ def require(guarantees, tolerance=DEFAULT_POSITION_TOLERANCE):
         raise GuaranteeViolated(f"a joint limit is exceeded on the samples: position by {g.position_excess:.3g} rad, "
                                 f"velocity ratio {g.limits.velocity_ratio:.6f}, acceleration ratio "
                                 f"{g.limits.acceleration_ratio:.6f}")
+
+
+def speed_bound(model, timed, knots, points=BOUND_POINTS):
+    """Smallest TCP speed (m/s) of the maximum velocity curve of ``timed`` (a TimedPath) at (up to ``points``
+    of) ``knots`` (rad): what the curvature and the acceleration limits allow there (the benchmark's bound)."""
+    s = knots[np.linspace(0, len(knots) - 1, min(points, len(knots))).astype(int)]
+    x_cap = np.array([point_speed_cap(timed.path, timed.constraints, s[i:i + 1]) for i in range(len(s))])
+    rate = np.linalg.norm(np.einsum("mij,mj->mi", jacobian_batch(model, timed.path(s))[:, :3], timed.path(s, 1)),
+                          axis=1)
+    return float(np.min(rate * np.sqrt(np.maximum(x_cap, 0.0))))
