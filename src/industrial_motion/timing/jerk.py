@@ -292,9 +292,10 @@ def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
     does once the motion there is slow. For the same reason the intervals tightened by λ are those the window
     will draw from at the reduced speed, λ times its span around the sample's path point
     (:func:`window_intervals` with ``narrowing``), not the whole span it drew from at the current speed: that
-    slowed some 40 mm around each 10 mm blend of a zig-zag with 160° corners to a tenth of its speed (5.33 s
-    blended, 3.04 s stopped at every corner; 3.31 s with the narrowed span; 1,000 random sequences 1,369 s
-    → 1,299 s, the 103 paths of the jerk benchmark 1.1101 → 1.1087 of the acceleration-only duration).
+    kept the TCP below 20 % of its programmed speed on 17.6 mm of path at each 10 mm blend of a zig-zag with
+    160° corners (0.61 s per blend; 5.33 s blended, 3.04 s stopped at every corner); with the narrowed span
+    3.7 mm (0.13 s; 3.31 s). 1,000 random sequences: 1,369 s → 1,299 s; the 103 paths of the jerk benchmark:
+    1.1101 → 1.1087 of the acceleration-only duration.
     """
     over = fast | steep
     lam = np.ones(t.shape[0])
