@@ -11,7 +11,7 @@ from industrial_motion.planning.cartesian import circle_through
 from industrial_motion.planning.collision import CollisionScene
 from industrial_motion.planning.generators import AuxMode, MotionRequest, MotionType
 from industrial_motion.planning.joint_path import BranchChange
-from industrial_motion.planning.sequence import (BlendJointLimit, BlendRadiusTooLarge, LastBlendRadiusNotZero,
+from industrial_motion.planning.sequence import (BlendFailed, BlendJointLimit, BlendRadiusTooLarge, LastBlendRadiusNotZero,
                                                  NegativeBlendRadius, OverlappingBlendRadii, SequenceItem,
                                                  SequencePlanner)
 
@@ -141,6 +141,18 @@ def test_joint_space_blend_that_would_leave_the_joint_limits_is_an_error(model, 
     assert isinstance(err.value, JointLimitViolation) and err.value.code == MoveItErrorCode.INVALID_ROBOT_STATE
     # Stopped at the corner, the same motions are fine.
     planner.plan([SequenceItem(items[0].request, 0.0), items[1]])
+
+
+def test_a_ptp_blended_into_a_ptp_that_turns_back_is_a_blend_error_naming_the_item(model, planner):
+    # found by a new user: the blend's ends coincided and the timing raised an unlabelled InvalidInput
+    a, b = np.array([0.3, 0.2, 0.1, 0.0, 0.5, 0.0]), np.array([0.5, 0.1, 0.1, 0.0, 0.6, 0.0])
+    items = [SequenceItem(MotionRequest(MotionType.PTP, a, goal_position=b), 0.02),
+             SequenceItem(MotionRequest(MotionType.PTP, None, goal_position=a), 0.0)]
+    with pytest.raises(BlendFailed, match=r"blend items\[0\] \(PTP\)-items\[1\] \(PTP\): items\[1\] \(PTP\) turns "
+                                          r"back .*give items\[0\] \(PTP\) blend_radius 0") as err:
+        planner.plan(items)
+    assert err.value.item == 0 and err.value.code == MoveItErrorCode.PLANNING_FAILED  # as every BlendFailed
+    assert planner.plan([SequenceItem(items[0].request, 0.0), items[1]]).duration > 0.0  # stopping there plans
 
 
 def test_ptp_to_lin_blend_in_joint_space(model, planner):

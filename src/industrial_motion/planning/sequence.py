@@ -48,6 +48,8 @@ SHRINK = 0.8
 SHRINK_STEPS = 12
 #: A joint-space blend's TCP is checked against its sphere on this many times its samples.
 JOINT_BLEND_CHECK_FACTOR = 8
+#: Joint distance (rad) between a joint-space blend's ends below which the next item turns back on the previous one.
+REVERSAL_GAP = 1e-9
 #: A PTP vertex nearer a blend's entry / exit than this fraction of its other segment is left out (collision-checked):
 #: so short a knot interval made the path spline's third derivative peak 140x its neighbours' (a random program).
 MIN_PTP_SEGMENT_FRACTION = 0.05
@@ -339,6 +341,10 @@ class SequenceGeometry:
         label = f"blend {a.label}-{b.label}"
         junction = a.goal_point
         speed = JOINT_BLEND_SPEED * float(np.linalg.norm(q_b - q_a))
+        if speed <= REVERSAL_GAP:  # b retraces a: the blend would be one point, the path a cusp
+            raise named(BlendFailed(f"{b.label} turns back along the joint path of {a.label}: both cross the sphere "
+                                    f"at the same joint position, and a joint-space blend cannot reverse without "
+                                    f"stopping (give {a.label} blend_radius 0)"), label, a.index)
         for _ in range(SHRINK_STEPS):
             blend = JointBlend.between(q_a, tangent_a, q_b, tangent_b, speed, self.config.max_angle_step / 4.0)
             poses = fk_batch(self.model, blend.positions)
@@ -490,11 +496,11 @@ class SequencePlanner:
         piece = (geo.ptp_piece(cur) if not cur.cartesian else
                  None if u0 >= u1 else geo.cartesian_piece(cur, u0, u1, q))
         if piece is None:
-            length = f", {cur.path.length:.4g} m long" if cur.cartesian else ""
+            at = (f": it leaves the start's sphere {u0 * cur.path.length:.4g} m along its {cur.path.length:.4g} m, "
+                  f"after entering the goal's at {u1 * cur.path.length:.4g} m" if cur.cartesian else "")
             raise named(OverlappingBlendRadii(
-                f"the blend spheres at both ends of {cur.label} overlap on its path{length}: radius {prev.radius} m "
-                f"at its start (the blend with {prev.label}) plus {cur.radius} m at its goal is "
-                f"{prev.radius + cur.radius:.4g} m, which must stay below the path's length"),
+                f"the blend spheres at both ends of {cur.label} overlap on its path (radius {prev.radius} m at its "
+                f"start, the blend with {prev.label}, and {cur.radius} m at its goal){at}: make them smaller"),
                 f"{prev.label} and {cur.label}", cur.index)
         return piece
 
