@@ -123,12 +123,14 @@ def test_each_blend_line_gives_the_distance_from_the_junction_and_the_speed_agai
 
     from industrial_motion.ros.move_run import blend_lines
 
-    res = SimpleNamespace(blend_max_distance=[0.01995, 0.0198], blend_radius=[0.02, 0.02],
-                          blend_min_tcp_speed=[0.066, 0.25], blend_programmed_tcp_speed=[0.2, float("nan")])
+    res = SimpleNamespace(blend_max_distance=[0.01995, 0.0198, 0.005], blend_radius=[0.02, 0.02, 0.005],
+                          blend_min_tcp_speed=[0.066, 0.25, 0.016], blend_programmed_tcp_speed=[0.2, float("nan"), 0.25])
     assert blend_lines(res) == [
         "blend 1: radius 20.0 mm, TCP at most 19.95 mm from the junction, slowest TCP speed 0.066 m/s "
         "(33% of the programmed 0.200 m/s)",
-        "blend 2: radius 20.0 mm, TCP at most 19.80 mm from the junction, slowest TCP speed 0.250 m/s"]   # next to a PTP
+        "blend 2: radius 20.0 mm, TCP at most 19.80 mm from the junction, slowest TCP speed 0.250 m/s",   # next to a PTP
+        "blend 3: radius 5.0 mm, TCP at most 5.00 mm from the junction, slowest TCP speed 0.016 m/s (6% of the "
+        "programmed 0.250 m/s): stopping at a corner this sharp can be faster (a larger radius keeps more speed)"]
     older = SimpleNamespace(blend_max_distance=[0.01], blend_radius=[0.02], blend_min_tcp_speed=[0.1],
                             blend_programmed_tcp_speed=[])   # an answer without programmed speeds
     assert blend_lines(older) == ["blend 1: radius 20.0 mm, TCP at most 10.00 mm from the junction, slowest TCP "

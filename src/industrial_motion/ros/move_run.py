@@ -295,14 +295,22 @@ def print_sequence_plan(res, n_items):
         print(line)
 
 
+#: A blend whose slowest TCP speed is below this fraction of the programmed speed gets a hint: stopping at such a
+#: corner can be faster (jerk-limited timing at sharp corners and small radii, docs/sequences.md).
+SLOW_BLEND_FRACTION = 0.2
+
+
 def blend_lines(res):
     """One line per blend of a PlanSequence answer: its largest TCP distance from the junction against the
-    radius, its slowest TCP speed against the programmed speed (when the answer has it and it is finite)."""
+    radius, its slowest TCP speed against the programmed speed (when the answer has it and it is finite), and a
+    hint below SLOW_BLEND_FRACTION of it."""
     programmed = list(res.blend_programmed_tcp_speed) or [float("nan")] * len(res.blend_radius)
     lines = []
     for k, (d, r, v, p) in enumerate(zip(res.blend_max_distance, res.blend_radius, res.blend_min_tcp_speed,
                                          programmed), 1):
         vs = f" ({v / p:.0%} of the programmed {p:.3f} m/s)" if p == p and p > 0.0 else ""
+        if vs and v < SLOW_BLEND_FRACTION * p:
+            vs += ": stopping at a corner this sharp can be faster (a larger radius keeps more speed)"
         lines.append(f"blend {k}: radius {r * 1e3:.1f} mm, TCP at most {d * 1e3:.2f} mm from the junction, "
                      f"slowest TCP speed {v:.3f} m/s{vs}")
     return lines
