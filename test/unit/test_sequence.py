@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from industrial_motion.errors import JointLimitViolation, MoveItErrorCode, PathInvalid
+from industrial_motion.errors import InvalidInput, JointLimitViolation, MoveItErrorCode, PathInvalid
 from industrial_motion.model.kinematics import fk, solve_ik
 from industrial_motion.model.robot import load_robot_by_name
 from industrial_motion.planning.blend import bezier5
@@ -227,6 +227,14 @@ def test_a_start_of_the_wrong_size_is_named_with_the_values_given(model):
 
     with pytest.raises(ProgramError, match=r"start = \[0.3, 0.2, 0.1, 0.0, 0.5\] must be 6 finite joint values"):
         program_items({"start": [0.3, 0.2, 0.1, 0.0, 0.5], "items": [{"type": "LIN", "offset": [0, 0.1, 0]}]}, model)
+
+
+def test_a_nan_in_a_goal_pose_names_the_item_and_the_core_field(model, planner):
+    bad = lin(model, [0, 0.1, 0], 0.0)
+    bad.request.base_M_goal[1, 3] = np.nan
+    with pytest.raises(InvalidInput, match=r"items\[1\] \(LIN\): base_M_goal\[1, 3\] = nan is not finite") as err:
+        planner.plan([lin(model, [0, 0.05, 0], 0.01, Q0), bad])
+    assert err.value.item == 1
 
 
 def test_speed_plot_shows_the_stops_that_blending_removes(model, planner, tmp_path):

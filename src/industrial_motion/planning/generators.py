@@ -26,6 +26,7 @@ import numpy as np
 from industrial_motion.planning.cartesian import arc_waypoints, line_waypoints
 from industrial_motion.errors import InvalidInput, MoveItErrorCode, UnreachablePose
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
+from industrial_motion.model.kinematics.pose import check_pose
 from industrial_motion.planning.plan_summary import summarize
 from industrial_motion.planning.ompl_planner import DEFAULT_PLANNER, OmplPlanner, StartOutOfLimits, check_joint_limits
 from industrial_motion.planning.joint_path import joint_path
@@ -183,9 +184,10 @@ class GoalUnreachable(UnreachablePose):
 
 def _check_goal_reachable(model, base_M_goal, seed):
     """Raise GoalUnreachable (with ``distance``, m, from the reachable set where known) for a goal pose
-    without an IK solution within the joint limits."""
+    without an IK solution within the joint limits; InvalidInput naming ``base_M_goal`` for a malformed one."""
+    base_M_goal = check_pose(base_M_goal, "base_M_goal")
     try:
-        solve_ik(model, np.asarray(base_M_goal, dtype=float), np.asarray(seed, dtype=float))
+        solve_ik(model, base_M_goal, np.asarray(seed, dtype=float))
     except UnreachablePose as exc:
         p = np.round(np.asarray(base_M_goal, dtype=float)[:3, 3], 4).tolist()
         err = GoalUnreachable(f"goal_pose is unreachable: position {p} m: {exc}")
