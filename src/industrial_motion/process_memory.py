@@ -6,8 +6,11 @@ timing). glibc serves every block above its ``M_MMAP_THRESHOLD`` (128 KiB at sta
 blocks are freed) with a fresh ``mmap`` and gives freed memory at the top of the heap back to the kernel above
 ``M_TRIM_THRESHOLD``: each new array then page-faults again, page by page. On a virtual machine a minor fault
 costs several microseconds: planning 40 random 4-item blended sequences took 465,000 minor faults with glibc's
-defaults and 20,000 with the settings below, for the same results in 17 % less time (the sequence benchmark's
-planning time, README "Performance"); the process's peak memory grew by 3 MB.
+defaults and 20,000 with the settings below, for the same results in 17 % less time (the planning time of
+``test/bench/sequence_bench.py``, docs/sequences.md); the process's peak memory grew by 3 MB.
+
+A program that plans with the core API in a process of its own gets the same by calling
+:func:`keep_freed_memory` once at its start.
 
 :func:`keep_freed_memory` sets both thresholds once (``mallopt(3)``), so freed blocks stay in the process and
 are reused. It is the non-realtime half of the usual realtime memory set-up (``mallopt`` plus ``mlockall``,
