@@ -99,8 +99,13 @@ def compare(name, q, model):
 
 
 def ompl_case(model):
+    """The OMPL PTP case, planned with OMPL's RNG seeded (ompl.util.RNG.setSeed(1), before any planner exists), so
+    that every run of a benchmark times the same path (unseeded, the jerk bench's worst ratio moved 1.206-1.306)."""
+    from ompl import util as ou
+
     from industrial_motion.planning.collision import CollisionScene
     from industrial_motion.planning.ompl_planner import OmplPlanner
+    ou.RNG.setSeed(1)
     scene_path = os.path.join(os.path.dirname(robot_paths()[1]), "scene.yaml")
     scene = CollisionScene.from_config(model, scene_path=scene_path)
     planner = OmplPlanner(scene)
