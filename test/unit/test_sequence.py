@@ -351,7 +351,7 @@ def test_a_sharp_blend_or_short_knot_interval_costs_time_locally_not_a_multiple_
     # whose narrow jerk peak (119x) the final uniform stretch paid for on the whole motion (16.7 s against 3.3 s).
     # Then the rounds still tightened the whole path span the window drew from at full speed: 2.35 s against
     # 1.93 s, 3.68 s against 3.33 s, and the zig-zag 2.55 s against 1.52 s stopped; the span at the reduced
-    # speed: 1.90, 3.30 and 1.66 s
+    # speed: 1.88, 3.31 and 1.64 s
     q0, rows = _zigzag(model) if program == "zigzag" else program
     blended = planner.plan(_program(q0, rows))
     stopped = planner.plan(_program(q0, [row[:3] + (0.0,) for row in rows]))

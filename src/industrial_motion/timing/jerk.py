@@ -193,8 +193,8 @@ def stretch_for(speed, acc, jerk):
 def window_intervals(traj, t, grid, narrowing=None):
     """Grid intervals (flat (P,) int array, with repeats) that the moving average drew from at
     times ``t`` ((M,), s): those of the acceleration-only path between ``s_a(t - T)`` and ``s_a(t)``,
-    or with ``narrowing`` ((M,), in (0, 1]) that span shrunk by ``narrowing`` towards the sample's path point
-    ``s(t)`` on both sides, the span the window covers once the motion there is ``narrowing`` times as fast;
+    or with ``narrowing`` ((M,), in (0, 1]) that span times ``narrowing`` around the sample's path point
+    ``s(t)``, the span the window covers once the motion there is ``narrowing`` times as fast;
     and the count of them per sample ((M,) int array, summing to P)."""
     lo, counts = _window_span(traj, t, grid, narrowing)
     first = np.repeat(np.cumsum(counts) - counts, counts)  # position of each sample's first interval in flat
@@ -212,7 +212,8 @@ def _window_span(traj, t, grid, narrowing=None):
     area_lo, s_lo = traj._extended(piece, tau - traj.window)[:2]
     if narrowing is not None:
         s_mid = (area_hi - area_lo) / traj.window  # s(t), as path_state
-        s_lo, s_hi = s_mid - narrowing * (s_mid - s_lo), s_mid + narrowing * (s_hi - s_mid)
+        half = 0.5 * (s_hi - s_lo) * narrowing
+        s_lo, s_hi = np.maximum(s_lo, s_mid - half), np.minimum(s_hi, s_mid + half)
     lo = np.clip(np.searchsorted(grid, s_lo, side="right") - 1, 0, grid.shape[0] - 2)
     hi = np.clip(np.searchsorted(grid, s_hi, side="left"), lo + 1, grid.shape[0] - 1)
     return lo, hi - lo
@@ -289,15 +290,16 @@ def _round_tightening(traj, grid, t, speed, acc, jerk, fast, steep):
     Without the floor a jerk ratio of 1590 at a 6 mm blend slowed some 20 mm of path around it to 2.5 %
     of its speed (a 1.9 s sequence took 4.0 s): at full speed the window spans far more path than it
     does once the motion there is slow. For the same reason the intervals tightened by λ are those the window
-    will draw from at the reduced speed: its span shrunk by λ towards the sample's path point s(t) on both sides
-    (:func:`window_intervals` with ``narrowing``), not the whole span it drew from at the current speed. That
+    will draw from at the reduced speed, λ times its span around the sample's path point
+    (:func:`window_intervals` with ``narrowing``), not the whole span it drew from at the current speed: that
     kept the TCP below 20 % of its programmed speed on 17.6 mm of path at each 10 mm blend of a zig-zag with
-    160° corners (0.61 s per blend; 5.33 s blended, 3.04 s stopped at every corner); narrowed, 3.8 mm (0.13 s;
-    3.36 s). 1,000 random sequences: 1,369 s → 1,301 s; the 103 paths of the jerk benchmark: median 1.1101 →
-    1.1081 of the acceleration-only duration, worst 1.197 → 1.206. A span of λ times its width centred on s(t)
-    (tried first) cut one side of the window for a mild tightening too (λ near 1): the rounds converged slower and
-    the quintics of the fine interpolation overshot the jerk limit by 35 % on that benchmark's OMPL path (worst
-    1.282).
+    160° corners (0.61 s per blend; 5.33 s blended, 3.04 s stopped at every corner); with the narrowed span
+    3.7 mm (0.13 s; 3.31 s). 1,000 random sequences: 1,369 s → 1,299 s; the 103 paths of the jerk benchmark:
+    median 1.1101 → 1.1087 of the acceleration-only duration, but its worst, the seeded OMPL path, 1.197 →
+    1.282: the quintics of the fine interpolation overshoot the jerk limit by 35 % there and the final stretch
+    pays for it on the whole path. Shrinking the span towards s(t) on both sides instead (the whole span at
+    λ = 1) measured 1.206 on that path but let a narrow q‴ peak through to that stretch (7.5x, the unit test
+    of such a peak).
     """
     over = fast | steep
     lam = np.ones(t.shape[0])
