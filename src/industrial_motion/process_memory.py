@@ -5,9 +5,10 @@ Fourier-Motzkin pairs of the time parameterization's grid, the 0.25 ms verificat
 timing). glibc serves every block above its ``M_MMAP_THRESHOLD`` (128 KiB at start, raised up to 32 MiB as such
 blocks are freed) with a fresh ``mmap`` and gives freed memory at the top of the heap back to the kernel above
 ``M_TRIM_THRESHOLD``: each new array then page-faults again, page by page. On a virtual machine a minor fault
-costs several microseconds: planning 40 random 4-item blended sequences took 465,000 minor faults with glibc's
-defaults and 20,000 with the settings below, for the same results in 17 % less time (the planning time of
-``test/bench/sequence_bench.py``, docs/sequences.md); the process's peak memory grew by 3 MB.
+can cost several microseconds: planning 40 random 4-item blended sequences took 465,000 minor faults with
+glibc's defaults and 20,000 with the settings below, for the same results; the process's peak memory grew by
+3 MB. The time that saves depends on the host: 17 % of the planning time in one hour of this VM, nothing
+measurable in another (``test/bench/sequence_bench.py`` and its ``--malloc-defaults``, docs/sequences.md).
 
 A program that plans with the core API in a process of its own gets the same by calling
 :func:`keep_freed_memory` once at its start.

@@ -218,8 +218,9 @@ class SequenceGeometry:
         except MotionError as err:
             raise named(err, label, k) from None
 
-    def cut(self, item, radius, at_end):
-        """Where ``item`` crosses the sphere of ``radius`` about its goal (``at_end``) or start; None if r = 0."""
+    def cut(self, item, radius, at_end, owner=None):
+        """Where ``item`` crosses the sphere of ``radius`` about its goal (``at_end``) or start; None if r = 0.
+        ``owner``: the label of the item whose blend_radius it is, when not ``item``'s own."""
         if radius == 0.0:
             return None
         if item.cartesian:
@@ -229,7 +230,8 @@ class SequenceGeometry:
         if u is None:
             where = "goal" if at_end else "start"
             raise named(BlendRadiusTooLarge(
-                f"blend radius {radius} m: the path does not leave the sphere of {radius} m about its {where}, it "
+                f"blend radius {radius} m{'' if owner is None else ' of ' + owner}: the path does not leave the "
+                f"sphere of {radius} m about its {where}, it "
                 f"reaches {reach:.4g} m from it at most (make the radius smaller than that)"), item.label, item.index)
         return u
 
@@ -470,7 +472,8 @@ class SequencePlanner:
         for k, item in enumerate(items):
             cur = geo.prepare(k, item, q_junction)
             q = cur.request.start_position if prev is None or prev.radius == 0.0 else q
-            cur.entry = geo.cut(cur, prev.radius if prev is not None else 0.0, at_end=False)
+            cur.entry = geo.cut(cur, prev.radius if prev is not None else 0.0, at_end=False,
+                                owner=prev.label if prev is not None else None)
             cur.exit = geo.cut(cur, cur.radius, at_end=True)
             if prev is not None and prev.radius > 0.0:
                 group.append(self._blend(geo, prev, cur, group[-1].positions, q_junction))
