@@ -78,18 +78,15 @@ def curve_frame(path, u):
 def cut_parameter(path, radius, at_end):
     """Path parameter where a LIN / CIRC crosses the sphere of ``radius`` about its end (or start).
 
-    Returns None when the path does not leave the sphere before its other end (radius too large).
+    Returns None when the path does not leave the sphere before its other end (radius too large: at least
+    :func:`sphere_reach`).
     """
+    if radius >= sphere_reach(path):
+        return None
     curve = path.curve
-    if isinstance(curve, CircularArc):
-        if radius >= 2.0 * curve.radius:
-            return None
-        fraction = 2.0 * np.arcsin(radius / (2.0 * curve.radius)) / curve.angle
-    else:
-        if radius >= curve.length:
-            return None
-        fraction = radius / curve.length
-    if fraction >= 1.0:
+    fraction = (2.0 * np.arcsin(radius / (2.0 * curve.radius)) / curve.angle if isinstance(curve, CircularArc)
+                else radius / curve.length)
+    if fraction >= 1.0:  # round-off just below the reach
         return None
     return 1.0 - fraction if at_end else fraction
 

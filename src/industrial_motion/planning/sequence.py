@@ -342,8 +342,9 @@ class SequenceGeometry:
         """The joint-space blend between ``q_a`` (leaving item a) and ``q_b`` (joining item b)."""
         label = f"blend {a.label}-{b.label}"
         junction = a.goal_point
-        speed = JOINT_BLEND_SPEED * float(np.linalg.norm(q_b - q_a))
-        if speed <= REVERSAL_GAP:  # b retraces a: the blend would be one point, the path a cusp
+        gap = float(np.linalg.norm(q_b - q_a))
+        speed = JOINT_BLEND_SPEED * gap
+        if gap <= REVERSAL_GAP:  # b retraces a: the blend would be one point, the path a cusp
             raise named(BlendFailed(f"{b.label} turns back along the joint path of {a.label}: both cross the sphere "
                                     f"at the same joint position, and a joint-space blend cannot reverse without "
                                     f"stopping (give {a.label} blend_radius 0)"), label, a.index)
