@@ -36,7 +36,7 @@ from industrial_motion.planning.joint_path import BranchChange, PathInCollision,
 from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require, speed_bound
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.timing.parameterize import time_parameterize
-from industrial_motion.timing.trajectory import JointTrajectory, TrajectorySamples, sample_at_period
+from industrial_motion.timing.trajectory import JointTrajectory, TrajectorySamples
 
 #: Joint step of the PTP polyline search for its sphere crossings, rad.
 CROSSING_STEP = 0.005
@@ -456,13 +456,13 @@ class SequencePlanner:
         groups = self._pieces(items)
         parts = [self._time(items, group) for group in groups]
         samples, piece_index, pieces, scale = _concatenate(parts)
-        limits = self.model.limits
+        tcp_poses, limits = fk_batch(self.model, samples.positions), self.model.limits
         guarantees = measure(self.model, samples, piece_index, pieces, limits.max_velocity,
-                             limits.max_acceleration, scale)
+                             limits.max_acceleration, scale, tcp_poses)
         require(guarantees)
         trajectory = JointTrajectory(self.model.joint_names, samples.t, samples.positions, samples.velocities,
                                      samples.accelerations)
-        return SequencePlan(trajectory, fk_batch(self.model, samples.positions), guarantees, tuple(pieces),
+        return SequencePlan(trajectory, tcp_poses, guarantees, tuple(pieces),
                             piece_index, len(groups) - 1, time.perf_counter() - t_begin, float(samples.t[-1]))
 
     def _pieces(self, items):
@@ -540,7 +540,7 @@ class SequencePlanner:
         if self.measure_speed_bounds:
             for p in {p for p, piece in enumerate(group) if piece.blend}:
                 group[p].speed_bound = speed_bound(self.model, timed, timed.path.knots[owner == p])
-        samples = sample_at_period(timed.trajectory, self.config.output_period)
+        samples = timed.trajectory.samples_every(self.config.output_period)
         s = timed.trajectory.path_state(samples.t)[0]
         interval = np.clip(np.searchsorted(timed.path.knots, s, side="right") - 1, 0, len(owner) - 2)
         return samples, owner[interval + 1], group, (vs, acs)

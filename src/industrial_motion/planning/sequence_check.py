@@ -137,10 +137,11 @@ class SequenceGuarantees:
         return max((b.distance_ratio for b in self.blends), default=0.0)
 
 
-def measure(model, samples, piece_index, pieces, max_velocity, max_acceleration, scale):
+def measure(model, samples, piece_index, pieces, max_velocity, max_acceleration, scale, tcp_poses=None):
     """The guarantees of ``samples`` (TrajectorySamples); ``piece_index`` (M,) the piece of each sample,
-    ``scale`` (M, 2) the velocity and acceleration scaling each sample was timed with."""
-    tcp = fk_batch(model, samples.positions)[:, :3, 3]
+    ``scale`` (M, 2) the velocity and acceleration scaling each sample was timed with, ``tcp_poses``
+    (M, 4, 4) the TCP pose of each sample (computed if not given)."""
+    tcp = (fk_batch(model, samples.positions) if tcp_poses is None else tcp_poses)[:, :3, 3]
     blends, worst, worst_label = [], 0.0, ""
     for p, piece in enumerate(pieces):
         mask = piece_index == p

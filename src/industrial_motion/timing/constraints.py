@@ -15,6 +15,7 @@ import scipy.interpolate
 from industrial_motion.errors import InvalidInput
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
+from industrial_motion.timing.short_axis import max_along
 from industrial_motion.timing.trajectory import as_finite_array, as_positive_limits
 
 #: Path step of the central difference of the TCP velocity along the path, rad (error ~1e-10 relative).
@@ -57,7 +58,7 @@ class PathConstraint:
         if terms is None:
             return np.full(np.shape(s)[0], np.inf)
         with np.errstate(divide="ignore"):
-            return 1.0 / np.max(terms, axis=1)
+            return 1.0 / max_along(terms, axis=1)
 
     def rows(self, path, s):
         """:class:`ConstraintRows` at ``s`` ((P,) rad), or None when there is no second-order row."""

@@ -14,6 +14,7 @@ from typing import Optional
 import numpy as np
 
 from industrial_motion.errors import TimingError
+from industrial_motion.timing.short_axis import max_along
 
 #: Waypoint count (as a fraction of the grid interval count) from which the waypoints are the grid.
 DENSE_WAYPOINT_FRACTION = 1.0 / 3.0
@@ -68,7 +69,7 @@ def make_grid(knots, intervals):
     parts = np.maximum(1, np.floor(lengths / h + GRID_COUNT_EPS).astype(int))
     knot_index = np.concatenate([[0], np.cumsum(parts)])
     starts = np.repeat(knots[:-1], parts)
-    local = np.concatenate([np.arange(p) / p for p in parts])
+    local = (np.arange(knot_index[-1]) - np.repeat(knot_index[:-1], parts)) / np.repeat(parts, parts)
     grid = np.concatenate([starts + local * np.repeat(lengths, parts), knots[-1:]])
     return grid, knot_index
 
@@ -239,26 +240,57 @@ class PathAt:
         return self._cache[order]
 
 
-def _point_ratios(path, constraints, grid, x, u, idx, tau):
+def _interval_points(grid, x, u, idx, tau):
+    """Path points ``s``, ``x(s)`` and ``u`` (each (P,)) at fractions ``tau`` of intervals ``idx``."""
+    start, delta = grid[idx], grid[idx + 1] - grid[idx]
+    return start + tau * delta, np.maximum(x[idx] + 2.0 * tau * delta * u[idx], 0.0), u[idx]
+
+
+def _row_ratios(a, b, lower, upper, us, xs):
+    """|value| / limit of second-order rows ``lower ≤ a u + b x ≤ upper`` ((P, r) or (P,) arrays) at ``(u, x)``
+    ((P, 1) or (P,) each)."""
+    val = a * us + b * xs
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(val > 0, val / upper, np.where(val < 0, val / lower, 0.0))
+
+
+def _point_ratios(path, constraints, grid, x, u, idx, tau, layout=None):
     """Ratios |value| / limit of every limit at points ``tau`` ((P,) fractions) of intervals
     ``idx`` ((P,)): the second-order rows and, as speed ratios ``sqrt(c_k(s) x(s))``, the
-    first-order terms. Returns a (P, r + m) array."""
-    delta = np.diff(grid)
-    s = grid[idx] + tau * delta[idx]
-    xs = np.maximum(x[idx] + 2.0 * tau * delta[idx] * u[idx], 0.0)
-    us = u[idx]
+    first-order terms. Returns a (P, r + m) array; ``layout`` (a list), if given, receives
+    ``(constraint, is_rows, first column, column count)`` of every block (for :func:`_column_ratios`)."""
+    s, xs, us = _interval_points(grid, x, u, idx, tau)
     cached = PathAt(path)
     parts = []
+    first = 0
     for c in constraints:
-        r = c.rows(cached, s)
-        if r is not None:
-            val = r.a * us[:, None] + r.b * xs[:, None]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                parts.append(np.where(val > 0, val / r.upper, np.where(val < 0, val / r.lower, 0.0)))
-        terms = c.speed_terms(cached, s)
-        if terms is not None:
-            parts.append(np.sqrt(terms * xs[:, None]))
+        for is_rows, block in ((True, c.rows(cached, s)), (False, c.speed_terms(cached, s))):
+            if block is None:
+                continue
+            parts.append(_row_ratios(block.a, block.b, block.lower, block.upper, us[:, None], xs[:, None])
+                         if is_rows else np.sqrt(block * xs[:, None]))
+            if layout is not None:
+                layout.append((c, is_rows, first, parts[-1].shape[1]))
+            first += parts[-1].shape[1]
     return np.concatenate(parts, axis=1) if parts else np.zeros((s.shape[0], 0))
+
+
+def _column_ratios(path, layout, grid, x, u, idx, tau, column):
+    """The ratio of limit ``column[p]`` only at point p ((P,) arrays as :func:`_point_ratios`, columns in its
+    ``layout``): each constraint is evaluated at the points whose limit is one of its own. Returns (P,)."""
+    s, xs, us = _interval_points(grid, x, u, idx, tau)
+    out = np.zeros(s.shape[0])
+    for c, is_rows, first, count in layout:
+        sel = np.nonzero((column >= first) & (column < first + count))[0]
+        if sel.size == 0:
+            continue
+        pick = (np.arange(sel.size), column[sel] - first)
+        if is_rows:
+            r = c.rows(PathAt(path), s[sel])
+            out[sel] = _row_ratios(r.a[pick], r.b[pick], r.lower[pick], r.upper[pick], us[sel], xs[sel])
+        else:
+            out[sel] = np.sqrt(c.speed_terms(PathAt(path), s[sel])[pick] * xs[sel])
+    return out
 
 
 def interval_ratio(path, constraints, grid, x, u, intervals=None):
@@ -283,28 +315,30 @@ def interval_ratio(path, constraints, grid, x, u, intervals=None):
     n_int = chosen.shape[0]
     base_tau = np.concatenate([[0.0, 0.5, 1.0], np.arange(1, VERIFY_POINTS + 1) / (VERIFY_POINTS + 1.0)])
     points = base_tau.shape[0]
+    layout = []
     ratios = _point_ratios(path, constraints, grid, x, u, np.repeat(chosen, points),
-                           np.tile(base_tau, n_int)).reshape(n_int, points, -1)
-    peaks = ratios.max(axis=1)  # (N, K): worst ratio of every limit
+                           np.tile(base_tau, n_int), layout).reshape(n_int, points, -1)
+    peaks = max_along(ratios, axis=1)  # (N, K): worst ratio of every limit
     near = peaks > REFINE_THRESHOLD  # limits worth locating the peak of
     interval, limit = np.nonzero(near)
     if interval.size:
-        np.maximum.at(peaks, (interval, limit), _refined_peaks(path, constraints, grid, x, u, chosen,
-                                                                  interval, limit, ratios[interval, :3, limit]))
+        np.maximum.at(peaks, (interval, limit), _refined_peaks(path, layout, grid, x, u, chosen, interval, limit,
+                                                                  ratios[interval, :3, limit]))
     out = np.ones((n_int, 2))
     out[:, 0] = peaks.max(axis=1, initial=0.0)
     over = peaks > 1.0
     if over.any():
         with np.errstate(invalid="ignore", divide="ignore"):
-            target = np.where(over, ratios[:, :3, :].max(axis=1) / np.where(over, peaks, 1.0), 1.0)
+            target = np.where(over, max_along(ratios[:, :3, :], axis=1) / np.where(over, peaks, 1.0), 1.0)
         out[:, 1] = target.min(axis=1)
     return out
 
 
-def _refined_peaks(path, constraints, grid, x, u, chosen, interval, limit, f):
+def _refined_peaks(path, layout, grid, x, u, chosen, interval, limit, f):
     """Peak ratio of each (interval, limit) pair (flat (M,) arrays) from its ratios ``f`` (M, 3) at
     τ = 0, ½, 1: parabola vertex, a finer scan where the parabola has no maximum inside, and local
-    parabola refinements (see :func:`interval_ratio`)."""
+    parabola refinements (see :func:`interval_ratio`); ``layout`` the constraints' columns
+    (:func:`_point_ratios`), each evaluated only where its own limits are refined."""
     vertex = _parabola_vertex(f[:, 0], f[:, 1], f[:, 2], np.zeros(interval.shape[0]), 0.5)
     peak = np.zeros(interval.shape[0])
     # a speed ratio binding at both ends of an interval can dip between them and peak near one end:
@@ -313,10 +347,9 @@ def _refined_peaks(path, constraints, grid, x, u, chosen, interval, limit, f):
     if dip.size:
         scan = np.linspace(0.0, 1.0, PEAK_SCAN_POINTS)
         k = scan.shape[0]
-        vals = _point_ratios(path, constraints, grid, x, u, np.repeat(chosen[interval[dip]], k),
-                             np.tile(scan, dip.shape[0]))
-        vals = vals[np.arange(vals.shape[0]), np.repeat(limit[dip], k)].reshape(-1, k)
-        peak = np.concatenate([peak, vals.max(axis=1)])
+        vals = _column_ratios(path, layout, grid, x, u, np.repeat(chosen[interval[dip]], k),
+                              np.tile(scan, dip.shape[0]), np.repeat(limit[dip], k)).reshape(-1, k)
+        peak = np.concatenate([peak, max_along(vals, axis=1)])
         interval = np.concatenate([interval, interval[dip]])
         limit = np.concatenate([limit, limit[dip]])
         vertex = np.concatenate([vertex, scan[np.argmax(vals, axis=1)]])
@@ -327,9 +360,9 @@ def _refined_peaks(path, constraints, grid, x, u, chosen, interval, limit, f):
             lo = np.clip(vertex - h, 0.0, 1.0 - 2.0 * h)
             taus = lo[:, None] + h * np.arange(3)[None, :]
         k = taus.shape[1]
-        vals = _point_ratios(path, constraints, grid, x, u, np.repeat(chosen[interval], k), taus.ravel())
-        vals = vals[np.arange(vals.shape[0]), np.repeat(limit, k)].reshape(-1, k)
-        peak = np.maximum(peak, vals.max(axis=1))
+        vals = _column_ratios(path, layout, grid, x, u, np.repeat(chosen[interval], k), taus.ravel(),
+                              np.repeat(limit, k)).reshape(-1, k)
+        peak = np.maximum(peak, max_along(vals, axis=1))
         if h is not None:
             vertex = _parabola_vertex(vals[:, 0], vals[:, 1], vals[:, 2], lo, h)
     m = f.shape[0]

@@ -33,10 +33,11 @@ every ``FINE_PERIOD`` are checked for their true peaks between samples
 import numpy as np
 
 from industrial_motion.timing.grid import PathAt
+from industrial_motion.timing.short_axis import max_along
 from industrial_motion.timing.spline import QuinticSegments, peak_magnitudes
 from industrial_motion.timing.topp import FastestTiming
-from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajectory, KinematicState, as_positive_limits, hold_outside,
-                                                 sample_at_period, sample_times, stack_samples)
+from industrial_motion.timing.trajectory import (LIMIT_CHECK_RTOL, JointTrajectory, KinematicState, SampledAtPeriod,
+                                                 as_positive_limits, hold_outside, sample_times, stack_samples)
 
 #: Rounds of verify → tighten → solve again before the final uniform time stretch.
 JERK_ROUNDS = 10
@@ -69,7 +70,7 @@ FINE_STEP = 2e-3
 REST_X = 1e-18
 
 
-class SmoothedPathTrajectory:
+class SmoothedPathTrajectory(SampledAtPeriod):
     """Continuous trajectory ``q(s(t))`` with ``s(t)`` the moving average of width ``window`` (s) of
     the acceleration-limited timing ``solution`` (:class:`~industrial_motion.timing.grid.GridSolution`),
     piece by piece between its rests, played ``stretch`` (≥ 1) times slower.
@@ -170,16 +171,16 @@ def limit_ratios(traj, constraints, max_jerk, period=VERIFY_PERIOD):
     for c in constraints:
         terms = c.speed_terms(path, s)
         if terms is not None:
-            speed = np.maximum(speed, np.sqrt(terms.max(axis=1)) * sd)
+            speed = np.maximum(speed, np.sqrt(max_along(terms, axis=1)) * sd)
         rows = c.rows(path, s)
         if rows is not None:
             val = rows.a * sdd[:, None] + rows.b * (sd * sd)[:, None]
             with np.errstate(invalid="ignore", divide="ignore"):
                 ratio = np.where(val > 0, val / rows.upper, np.where(val < 0, val / rows.lower, 0.0))
-            acc = np.maximum(acc, ratio.max(axis=1))
+            acc = np.maximum(acc, max_along(ratio, axis=1))
     d1, d2, d3 = (path(s, order) for order in (1, 2, 3))
     jerk = d1 * sddd[:, None] + 3.0 * d2 * (sd * sdd)[:, None] + d3 * (sd ** 3)[:, None]
-    jerk_ratio = np.max(np.abs(jerk) / max_jerk, axis=1)
+    jerk_ratio = max_along(np.abs(jerk) / max_jerk, axis=1)
     return t, speed, acc, jerk_ratio
 
 
@@ -324,7 +325,7 @@ def _fine_interpolation_stretch(traj, max_velocity, max_acceleration, max_jerk):
         # Whole bus periods only: the piece to the end sampled after the last cycle is never played, and
         # its rounding read as a jerk 27,000 times the limit (a 2.2 s PTP was stretched to 73 s); the
         # 0.25 ms verification above covers that tail.
-        s = sample_at_period(traj, FINE_PERIOD).whole_periods(FINE_PERIOD)
+        s = traj.samples_every(FINE_PERIOD).whole_periods(FINE_PERIOD)
         quintic = QuinticSegments.from_arrays(s.t, s.positions, s.velocities, s.accelerations)
         ratio = max(float(np.max(peak_magnitudes(quintic, 1) / max_velocity)),
                     float(np.sqrt(np.max(peak_magnitudes(quintic, 2) / max_acceleration))),

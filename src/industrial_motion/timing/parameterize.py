@@ -3,6 +3,7 @@ path out — :func:`time_parameterize`, jerk-limited (:mod:`industrial_motion.ti
 time-optimal under velocity and acceleration limits (:mod:`industrial_motion.timing.topp`).
 """
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Optional, Tuple, Union
 
 import numpy as np
@@ -33,7 +34,9 @@ class TimedPath:
     trajectory : PathTrajectory or SmoothedPathTrajectory (jerk-limited) — the continuous,
         limit-compliant trajectory to sample
     waypoints : JointTrajectory — the input waypoints with time_from_start, velocities and
-        accelerations (acceleration at a waypoint: mean of its two one-sided values)
+        accelerations (acceleration at a waypoint: mean of its two one-sided values); computed on first
+        access (a sequence, which samples :attr:`trajectory`, never needs it)
+    joint_names : tuple of str
     path : GeometricPath
     constraints : tuple of PathConstraint, scaled as used
     solution : GridSolution
@@ -42,7 +45,7 @@ class TimedPath:
     """
 
     trajectory: Union[PathTrajectory, SmoothedPathTrajectory]
-    waypoints: JointTrajectory
+    joint_names: Tuple[str, ...]
     path: GeometricPath
     constraints: Tuple[PathConstraint, ...]
     solution: GridSolution
@@ -50,6 +53,13 @@ class TimedPath:
     max_acceleration: np.ndarray
     grid_intervals: int = DEFAULT_GRID_INTERVALS
     max_jerk: Optional[np.ndarray] = None
+    knot_index: Optional[np.ndarray] = None
+
+    @cached_property
+    def waypoints(self) -> JointTrajectory:
+        if self.max_jerk is not None:
+            return knot_waypoints(self.trajectory, self.joint_names)
+        return _waypoints_at_knots(self.path, self.solution, self.knot_index, self.joint_names)
 
     @property
     def duration(self):
@@ -71,7 +81,7 @@ class TimedPath:
             ``ceil(duration / period) + 1`` points, the last at ``duration``.
         """
         s = sample_at_period(self.trajectory, period)
-        return JointTrajectory(self.waypoints.joint_names, s.t - s.t[0], s.positions, s.velocities,
+        return JointTrajectory(self.joint_names, s.t - s.t[0], s.positions, s.velocities,
                                s.accelerations)
 
 
@@ -153,13 +163,11 @@ def time_parameterize(waypoints, model_or_limits, velocity_scaling=1.0, accelera
     grid, knot_index = make_grid(path.knots, grid_intervals)
     if jerk_limited:
         trajectory, solution = solve_jerk_limited(path, all_constraints, grid, vmax, amax, jmax)
-        timed = knot_waypoints(trajectory, names)
     else:
         solution = solve_fastest(path, all_constraints, grid, sd0 ** 2, sd1 ** 2, u_first)
         trajectory = PathTrajectory(path, solution)
-        timed = _waypoints_at_knots(path, solution, knot_index, names)
-    return TimedPath(trajectory, timed, path, tuple(all_constraints), solution, vmax, amax, int(grid_intervals),
-                     jmax)
+    return TimedPath(trajectory, names, path, tuple(all_constraints), solution, vmax, amax, int(grid_intervals),
+                     jmax, knot_index)
 
 
 def _boundary_inputs(n, start_velocity, end_velocity, start_acceleration, jerk_limited):

@@ -46,6 +46,7 @@ from industrial_motion.errors import TimingError
 from industrial_motion.timing.grid import (PIVOT_EPS, GridSolution, IntervalProblem, UnreachableSpeed, envelope_mask,
                                            flat_rows, interval_ratio, point_speed_cap, stranded_interval,
                                            times_from)
+from industrial_motion.timing.short_axis import max_along
 from industrial_motion.timing.trajectory import LIMIT_CHECK_RTOL
 
 #: Exponent of the tightening step: scale ← scale / ratio**TIGHTEN_EXPONENT (dimensionless).
@@ -221,7 +222,7 @@ def _monotone_reach_caps(rows, delta, stop):
                          -np.inf)
     p = np.full(c.shape, -np.inf)
     if cols_e.size:
-        p[:, cols_d] = cross.max(axis=2)
+        p[:, cols_d] = max_along(cross, axis=2)
     with np.errstate(divide="ignore"):
         ic = np.where(dec, -1.0 / np.where(dec, c, -1.0), 0.0)
     return flat_rows(dec, p, reach0, ic)

@@ -307,7 +307,23 @@ def hold_outside(t, start_time, end_time, start_state: Optional[KinematicState],
             jerk[mask] = 0.0
 
 
-class PathTrajectory:
+class SampledAtPeriod:
+    """Mixin of the continuous trajectories (``start_time``, ``end_time``, ``sample``): their samples every
+    ``period`` from start to end, computed once per period. The jerk-limited timing's fine-interpolation check
+    and the planner both sample the final trajectory at the bus period."""
+
+    def samples_every(self, period):
+        """``sample_at_period(self, period)``, memoised; its arrays are read-only (shared)."""
+        memo = self.__dict__.setdefault("_samples_every", {})
+        if period not in memo:
+            samples = sample_at_period(self, period)
+            for array in (samples.t, samples.positions, samples.velocities, samples.accelerations, samples.jerks):
+                array.setflags(write=False)
+            memo[period] = samples
+        return memo[period]
+
+
+class PathTrajectory(SampledAtPeriod):
     """Continuous trajectory ``q(s(t))`` of a TOPP solution: ``s(t)`` piecewise constant acceleration
     on the grid, ``q`` the C2 joint path.
 
