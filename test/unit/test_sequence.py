@@ -362,6 +362,7 @@ def test_a_sharp_blend_or_short_knot_interval_costs_time_locally_not_a_multiple_
 
 @pytest.mark.parametrize("radius", [0.005, 0.01, 0.05])
 def test_a_blend_is_sampled_densest_where_it_curves_so_its_ik_needs_no_refinement(model, radius):
+    # (a short blend's 32 uniform segments are dense enough; a long one's samples crowd where it curves)
     # sampled uniformly, the IK of a blend needed 12 refining insertions on average (a second IK round and
     # checks); the samples now keep each chord's sagitta within SAGITTA_FRACTION of the 0.01 mm tolerance
     first = line_waypoints(offset(model, [0, 0, 0]), offset(model, [0, 0.15, 0]), 0.002)
@@ -376,6 +377,7 @@ def test_a_blend_is_sampled_densest_where_it_curves_so_its_ik_needs_no_refinemen
     sagitta = np.linalg.norm(rel - np.sum(rel * chord, axis=2, keepdims=True) * chord, axis=2).max()
     steps = np.diff(blend.u) * blend.length
     assert sagitta <= SAGITTA_FRACTION * DEFAULT_POSITION_TOLERANCE * 1.01
-    assert steps.max() <= 0.002 + 1e-12 and steps.max() > 1.5 * steps.min()  # shorter where it curves
+    assert steps.max() <= 0.002 + 1e-12
+    assert (steps.max() > 1.5 * steps.min()) == (radius == 0.05)
     jp = joint_path(model, blend, solve_ik(model, blend.poses[0], Q0))
     assert jp.inserted == 0 and jp.max_position_deviation <= DEFAULT_POSITION_TOLERANCE

@@ -50,6 +50,12 @@ CURVE_SAMPLES_STRIDE = 8
 #: Fraction of the chord tolerance that a segment's sagitta κ Δs² / 8 may take; the rest is left to the
 #: joint-space interpolation between the IK solutions (joint_path checks the midpoints of both).
 SAGITTA_FRACTION = 0.5
+#: The sagitta may ask for at most this many times the samples per metre of the uniform sampling (``max_step``,
+#: at least BLEND_SEGMENTS): at a near-cusp it asked for a 0.02 mm step between two of 2 mm, and the path spline
+#: through so uneven knots slowed the blend to rest (a random program). Beyond it the joint path's refinement
+#: inserts where it must; 4 measured best against 2 and no cap (157 random programs: 403.7 s in all against
+#: 404.3 s and 403.8 s, and no blend below 1 % of its programmed speed).
+MAX_DENSITY_RATIO = 4.0
 
 def bezier5(control, t, order=0):
     """Quintic Bézier (or its derivative of ``order`` 0..2) at ``t`` (M,) for control points (6, d) -> (M, d)."""
@@ -254,20 +260,24 @@ class CartesianBlend:
     def _sample_adaptively(self, rows, arc, turn, max_step, max_angle_step, chord_tolerance):
         """The blend with ``u`` and ``poses`` set: at least BLEND_SEGMENTS segments, each within ``max_step``
         (m) of arc, ``max_angle_step`` (rad) of turn and a sagitta ``κ Δs² / 8`` of SAGITTA_FRACTION ×
-        ``chord_tolerance`` (m; the curvature κ peaks mid-blend, so the segments are shorter there).
+        ``chord_tolerance`` (m; the curvature κ peaks mid-blend, so the segments are shorter there), the last
+        bound only down to 1 / MAX_DENSITY_RATIO of the uniform step.
 
-        The count of steps per metre each bound needs (1 / max_step, (dθ/ds) / max_angle_step,
-        sqrt(κ / (8 SAGITTA_FRACTION chord_tolerance))) is integrated along the arc-length table (its ``rows``,
+        The count of steps per metre each bound needs (the uniform ``max(1 / max_step, BLEND_SEGMENTS / length)``,
+        (dθ/ds) / max_angle_step, and sqrt(κ / (8 SAGITTA_FRACTION chord_tolerance)) up to MAX_DENSITY_RATIO times
+        the uniform one) is integrated along the arc-length table (its ``rows``,
         ``arc`` there, ``turn`` between them) and the samples equidistribute the largest of them: the IK
         midpoints then rarely need the joint path's refinement (12 insertions per blend on average before)."""
         first, second = _bezier5_on_table(self.control, 1, rows), _bezier5_on_table(self.control, 2, rows)
         speed = np.linalg.norm(first, axis=1)
         curvature = np.linalg.norm(np.cross(first, second), axis=1) / speed ** 3
         ds = np.diff(arc)
+        floor = max(1.0 / max_step, BLEND_SEGMENTS / self.length)
         density = np.maximum.reduce([
-            np.full(ds.shape, 1.0 / max_step),
+            np.full(ds.shape, floor),
             turn / np.maximum(ds, 1e-300) / max_angle_step,
-            np.sqrt(np.maximum(curvature[:-1], curvature[1:]) / (8.0 * SAGITTA_FRACTION * chord_tolerance))])
+            np.minimum(np.sqrt(np.maximum(curvature[:-1], curvature[1:]) / (8.0 * SAGITTA_FRACTION * chord_tolerance)),
+                       MAX_DENSITY_RATIO * floor)])
         steps = np.concatenate([[0.0], np.cumsum(density * ds)])
         n = max(int(np.ceil(steps[-1])), BLEND_SEGMENTS)
         u = np.interp(np.linspace(0.0, steps[-1], n + 1), steps, arc) / self.length
