@@ -41,6 +41,7 @@ MIXES = {"LIN/LIN": (MotionType.LIN, MotionType.LIN), "LIN/CIRC": (MotionType.LI
 START_LOW = np.array([-1.0, -0.3, -0.3, -0.6, 0.6, -1.0])
 START_HIGH = np.array([1.0, 0.5, 0.4, 0.6, 1.4, 1.0])
 SPEED = 0.25  # m/s, commanded TCP speed of every LIN / CIRC
+STOPPED = "stopped variant: "  # failure key prefix of a success whose items stopped at every junction failed
 
 
 def _perpendicular(rng, d):
@@ -122,7 +123,7 @@ def run(n, seed, timing_n):
         try:
             cycle.append((plan.duration, planner.plan(stopped).duration))
         except MotionError as err:
-            failures["stopped variant: " + type(err).__name__] += 1
+            failures[STOPPED + type(err).__name__] += 1
     return dict(n=n, failures=failures, per_mix=per_mix, ok_mix=ok_mix, blend_ratio=blend_ratio, outside=outside,
                 speed_prog=speed_prog, speed_bound=speed_bound, speed_joint=speed_joint, cycle=cycle, limit_violations=limit_violations,
                 stamps_bad=stamps_bad, timing=planning_times(model, scene, rng, timing_n))
@@ -156,7 +157,10 @@ def report(r):
     for mix in MIXES:
         print(f"| success {mix} | {r['ok_mix'][mix]} / {r['per_mix'][mix]} |")
     for kind, count in r["failures"].most_common():
-        print(f"| failure {kind} | {count} |")
+        if kind.startswith(STOPPED):  # a success whose stopped variant failed: no cycle-time row for it
+            print(f"| of the successes, failed when stopped at every junction: {kind[len(STOPPED):]} | {count} |")
+        else:
+            print(f"| failure {kind} | {count} |")
     print(f"| max TCP distance from junction / radius inside blends | {max(r['blend_ratio'], default=np.nan):.6f} |")
     print(f"| max TCP deviation outside blends | {max(r['outside'], default=np.nan) * 1e3:.5f} mm |")
     print(f"| sequences with a joint limit exceeded at 1 kHz | {r['limit_violations']} |")
@@ -175,7 +179,8 @@ def report(r):
           f"{_pct(sj, 50):.3f} |")
     cyc = np.array(r["cycle"])
     if len(cyc):
-        print(f"| cycle time blended / stopped: median, min, max | {np.median(cyc[:, 0] / cyc[:, 1]):.3f}, "
+        print(f"| cycle time blended / stopped ({len(cyc)} programs): median, min, max | "
+              f"{np.median(cyc[:, 0] / cyc[:, 1]):.3f}, "
               f"{np.min(cyc[:, 0] / cyc[:, 1]):.3f}, {np.max(cyc[:, 0] / cyc[:, 1]):.3f} |")
         print(f"| cycle time total blended vs stopped | {cyc[:, 0].sum():.1f} s vs {cyc[:, 1].sum():.1f} s |")
     t = np.array(r["timing"]) * 1e3

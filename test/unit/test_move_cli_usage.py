@@ -59,7 +59,7 @@ def test_a_wrong_invocation_is_one_line_and_exit_status_2(args, words):
 
 @pytest.mark.parametrize("text, words", [
     ("- {type: lin, offset: [0, 0.1, 0]}\n", "a program is a mapping with a non-empty list 'items'"),
-    ("items: []\n", "a program is a mapping with a non-empty list 'items'"),
+    ("items: []\n", "a program is a mapping with a non-empty list 'items' (and an optional 'start'), got items = []"),
     ("items:\n  - {type: PTP, joints: [0, 0, 0, 0, 0.5, 0]}\n  - {type: jog, offset: [0, 0, 0]}\n",
      "items[1].type = 'jog' must be PTP, LIN or CIRC"),
     ("items:\n  - {type: LIN}\n", "items[0] needs exactly one of joints, position or offset, got none"),
@@ -121,7 +121,7 @@ def test_every_option_has_help_text():
 def test_each_blend_line_gives_the_distance_from_the_junction_and_the_speed_against_the_programmed():
     from types import SimpleNamespace
 
-    from industrial_motion.ros.move_run import blend_lines
+    from industrial_motion.ros.move_run import blend_lines, stopped_line
 
     res = SimpleNamespace(blend_max_distance=[0.01995, 0.0198, 0.005], blend_radius=[0.02, 0.02, 0.005],
                           blend_min_tcp_speed=[0.066, 0.25, 0.016], blend_programmed_tcp_speed=[0.2, float("nan"), 0.25])
@@ -130,7 +130,16 @@ def test_each_blend_line_gives_the_distance_from_the_junction_and_the_speed_agai
         "(33% of the programmed 0.200 m/s)",
         "blend 2: radius 20.0 mm, TCP at most 19.80 mm from the junction, slowest TCP speed 0.250 m/s",   # next to a PTP
         "blend 3: radius 5.0 mm, TCP at most 5.00 mm from the junction, slowest TCP speed 0.016 m/s (6% of the "
-        "programmed 0.250 m/s): stopping at a corner this sharp can be faster (a larger radius keeps more speed)"]
+        "programmed 0.250 m/s)"]
+    stopped = SimpleNamespace(error_code=1, error_message="", trajectory_duration=2.0)
+    assert stopped_line(SimpleNamespace(**{**vars(res), "trajectory_duration": 1.5}), stopped) == \
+        "stopped at every junction: 2.000 s; blending saves 0.500 s (25%)"
+    assert stopped_line(SimpleNamespace(**{**vars(res), "trajectory_duration": 2.1}), stopped) == (
+        "stopped at every junction: 2.000 s, faster than blended by 0.100 s: blend 3 stays below 20% of the "
+        "programmed speed (a larger radius keeps more speed; blend_radius 0 stops there instead)")
+    failed = SimpleNamespace(error_code=-2, error_message="items[1] (LIN): ...", trajectory_duration=0.0)
+    assert stopped_line(res, failed) == "stopped at every junction: not planned (INVALID_MOTION_PLAN: items[1] (LIN): ...)"
+    assert stopped_line(res, None) is None
     older = SimpleNamespace(blend_max_distance=[0.01], blend_radius=[0.02], blend_min_tcp_speed=[0.1],
                             blend_programmed_tcp_speed=[])   # an answer without programmed speeds
     assert blend_lines(older) == ["blend 1: radius 20.0 mm, TCP at most 10.00 mm from the junction, slowest TCP "

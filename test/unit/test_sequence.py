@@ -215,6 +215,10 @@ def test_example_program_loads_and_plans_blended(model, planner):
     ({"type": "CIRC", "offset": [0, 0.1, 0]}, r"items\[0\] \(CIRC\) needs exactly one of interim"),
     ({"type": "LIN", "offset": [0, 0.1, 0], "blend_radius": "big"}, r"items\[0\].blend_radius = 'big' must be"),
     ({"type": "LIN", "offset": [0, 0.1, 0], "speed": -0.2}, r"items\[0\].speed = -0.2 must be >= 0 m/s"),
+    ({"type": "LIN", "offset": [0, 0.1, 0], "blend_radius": "1e-4"},
+     r"items\[0\].blend_radius = '1e-4' must be a finite number \(YAML read it as text: write 0.0001, with a"),
+    ({"type": "LIN", "offset": [0, 0.1, 0], "velocity_scaling": -0.5},
+     r"items\[0\].velocity_scaling = -0.5 must lie in \(0, 1\]"),
 ])
 def test_program_errors_name_the_item_and_field(model, item, message):
     from industrial_motion.planning.program import ProgramError, program_items
@@ -381,3 +385,27 @@ def test_a_blend_is_sampled_densest_where_it_curves_so_its_ik_needs_no_refinemen
     assert (steps.max() > 1.5 * steps.min()) == (radius == 0.05)
     jp = joint_path(model, blend, solve_ik(model, blend.poses[0], Q0))
     assert jp.inserted == 0 and jp.max_position_deviation <= DEFAULT_POSITION_TOLERANCE
+
+
+def test_items_blended_with_a_slower_scaled_one_and_a_capped_speed_are_warned_about(model, planner):
+    # a blended stretch is timed once, with the smallest scaling of its items: say so instead of slowing silently
+    items = [lin(model, [0, 0.1, 0], 0.01, Q0), lin(model, [0, 0.1, -0.1], 0.01, speed=7.0),
+             SequenceItem(MotionRequest(MotionType.LIN, None, base_M_goal=offset(model, [0, 0.0, -0.1]),
+                                        velocity_scaling=0.1), 0.0)]
+    plan = planner.plan(items)
+    vmax = model.cartesian_limits.max_trans_vel
+    assert plan.warnings == (
+        f"items[1] (LIN): tcp_speed 7 m/s is above cartesian_limits.max_trans_vel {vmax:g} m/s: capped to {vmax:g} m/s",
+        "items[0] (LIN), items[1] (LIN) are timed with the velocity_scaling 0.1 of items[2] (LIN): items blended "
+        "together are timed as one motion, with the smallest scaling among them (blend_radius 0 at both ends of "
+        "items[2] (LIN) keeps theirs)")
+    assert plan.guarantees.blends[1].programmed_speed == min(0.25, vmax)   # the capped speed, not 7 m/s
+    assert planner.plan(square(model, 0.02)).warnings == ()
+
+
+def test_a_lin_blended_into_a_lin_that_turns_back_is_a_blend_error_naming_the_item(model, planner):
+    # as for two PTP: the blend would be a hairpin through rest inside the sphere
+    with pytest.raises(BlendFailed, match=r"items\[1\] \(LIN\) turns back along items\[0\] \(LIN\): .*give "
+                                          r"items\[0\] \(LIN\) blend_radius 0") as err:
+        planner.plan([lin(model, [0, 0.1, 0], 0.02, Q0), lin(model, [0, 0.0, 0], 0.0)])
+    assert err.value.item == 0

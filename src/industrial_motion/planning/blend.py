@@ -93,6 +93,18 @@ def _bezier5_on_table(control, order=0, rows=slice(None)):
     return _TABLE_BASIS[5 - order][rows] @ pts
 
 
+def densify_polyline(Q, step):
+    """Points (M, n) along the polyline Q (K, n) with steps of at most ``step`` in every coordinate, and the
+    segment index of each point."""
+    rows, seg = [Q[:1]], [np.zeros(1, dtype=int)]
+    for k in range(len(Q) - 1):
+        n = max(1, int(np.ceil(np.max(np.abs(Q[k + 1] - Q[k])) / step)))
+        f = np.arange(1, n + 1)[:, None] / n
+        rows.append(Q[k] + f * (Q[k + 1] - Q[k]))
+        seg.append(np.full(n, k))
+    return np.vstack(rows), np.concatenate(seg)
+
+
 def smoothstep5(t):
     """``10t³ - 15t⁴ + 6t⁵``: 0 -> 1 with zero first and second derivatives at both ends."""
     t = np.asarray(t, dtype=float)

@@ -7,7 +7,8 @@ it; a plan whose peak TCP speed stays below the (capped) commanded speed says wh
 planned trajectory itself: a joint at its (scaled) velocity limit, the rotation at
 ``max_rot_vel``, or a path too short to reach the speed within the joint or Cartesian acceleration
 and jerk limits.
-Every such warning states the achieved peak speed.
+Every such warning states the achieved peak speed. A motion sequence (:func:`sequence_warnings`) says the
+same of a capped speed, and which items it timed with another item's scaling.
 """
 from dataclasses import dataclass
 from typing import Optional, Tuple
@@ -85,3 +86,33 @@ def summarize(model, trajectory, commanded_speed: Optional[float], velocity_scal
         warnings.append(f"TCP speed limited by {cause}: achieved peak {peak:.4g} m/s of the commanded "
                         f"{target:g} m/s")
     return PlanSummary(length, peak, tuple(warnings))
+
+
+def sequence_warnings(model, labels, requests, stretches, default_speed, default_scaling):
+    """Warnings of a motion sequence (srv/PlanSequence.srv ``warnings``).
+
+    ``labels`` / ``requests``: the items' names (``items[k] (LIN)``) and MotionRequests; ``stretches``: the item
+    indices of each part between two stops, which is timed once; ``default_speed`` (m/s) and ``default_scaling``
+    stand for a 0 in a request. A LIN / CIRC ``tcp_speed`` above ``cartesian_limits.max_trans_vel`` is capped to
+    it; the items of a stretch share its smallest velocity and acceleration scaling (the timing of one joint
+    path has one set of limits), so an item with a larger one is named.
+    """
+    out = []
+    vmax = model.cartesian_limits.max_trans_vel
+    for label, request in zip(labels, requests):
+        speed = float(request.tcp_speed) or default_speed
+        if label.endswith("(PTP)") or speed <= vmax:
+            continue
+        out.append(f"{label}: tcp_speed {speed:g} m/s is above cartesian_limits.max_trans_vel {vmax:g} m/s: "
+                   f"capped to {vmax:g} m/s")
+    for members in stretches:
+        for name in ("velocity_scaling", "acceleration_scaling"):
+            value = {k: float(getattr(requests[k], name)) or default_scaling for k in members}
+            low = min(members, key=lambda k: value[k])
+            faster = [labels[k] for k in members if value[k] > value[low]]
+            if faster:
+                out.append(f"{', '.join(faster)} {'is' if len(faster) == 1 else 'are'} timed with the {name} "
+                           f"{value[low]:g} of {labels[low]}: items blended together are timed as one motion, with "
+                           f"the smallest scaling among them (blend_radius 0 at both ends of {labels[low]} "
+                           f"keeps theirs)")
+    return out

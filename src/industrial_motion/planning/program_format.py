@@ -31,7 +31,14 @@ def check_number(item, key, k, default=0.0):
     """``item[key]`` (default ``default``) as a float; ProgramError naming ``items[k].key`` unless finite."""
     value = item.get(key, default)
     if not _is_number(value):
-        raise ProgramError(f"items[{k}].{key} = {value!r} must be a finite number")
+        hint = ""
+        if isinstance(value, str):
+            try:
+                hint = (f" (YAML read it as text: write {float(value)!r}, with a decimal point, for the number)"
+                        if math.isfinite(float(value)) else "")
+            except ValueError:
+                pass
+        raise ProgramError(f"items[{k}].{key} = {value!r} must be a finite number{hint}")
     return float(value)
 
 
@@ -40,8 +47,9 @@ def check_program_shape(program):
     entries are mappings of known keys, a known ``type``, exactly one goal key, for a CIRC exactly one aux
     key, and finite numbers where numbers go. Returns the motion types, upper case, in item order."""
     if not isinstance(program, dict) or not isinstance(program.get("items"), list) or not program["items"]:
-        raise ProgramError("a program is a mapping with a non-empty list 'items' (and an optional 'start'), "
-                           f"got {type(program).__name__}")
+        got = (type(program).__name__ if not isinstance(program, dict) else
+               "no 'items'" if "items" not in program else f"items = {program['items']!r}")
+        raise ProgramError(f"a program is a mapping with a non-empty list 'items' (and an optional 'start'), got {got}")
     unknown = sorted(set(program) - {"start", "items"})
     if unknown:
         raise ProgramError(f"the program has unknown keys {unknown} (known: ['items', 'start'])")
@@ -70,6 +78,9 @@ def check_program_shape(program):
             raise ProgramError(f"items[{k}].blend_radius = {item['blend_radius']!r} must be >= 0 m")
         if check_number(item, "speed", k) < 0:
             raise ProgramError(f"items[{k}].speed = {item['speed']!r} must be >= 0 m/s (0: the planner's default)")
+        for key in ("velocity_scaling", "acceleration_scaling"):
+            if not 0.0 <= check_number(item, key, k) <= 1.0:
+                raise ProgramError(f"items[{k}].{key} = {item[key]!r} must lie in (0, 1] (0: the planner's default)")
         kinds.append(kind)
     return kinds
 

@@ -29,10 +29,11 @@ from industrial_motion.errors import InvalidInput, JointLimitViolation, MotionEr
 from industrial_motion.model import rotations
 from industrial_motion.model.kinematics import fk, fk_batch, solve_ik
 from industrial_motion.planning.blend import (CartesianBlend, JointBlend, PathPiece, bezier5, curve_frame, cut_parameter,
-                                              sphere_reach)
+                                              densify_polyline, sphere_reach)
 from industrial_motion.planning.generators import (DEFAULT_SCALING, MotionRequest, MotionType, PlannerConfig,
                                                     make_generators)
 from industrial_motion.planning.joint_path import BranchChange, PathInCollision, joint_path
+from industrial_motion.planning.plan_summary import sequence_warnings
 from industrial_motion.planning.sequence_check import PieceSpeedConstraint, SequenceGuarantees, measure, require, speed_bound
 from industrial_motion.model.kinematics.jacobian import jacobian_batch
 from industrial_motion.timing.parameterize import time_parameterize
@@ -212,7 +213,8 @@ class SequenceGeometry:
                     raise InvalidInput("the PTP goal is the start configuration (nothing to move)")
                 return _Item(k, label, request, float(item.blend_radius), np.inf, waypoints=waypoints,
                              goal_pose=fk(self.model, waypoints[-1]))
-            speed = float(request.tcp_speed) or self.config.default_tcp_speed
+            speed = min(float(request.tcp_speed) or self.config.default_tcp_speed,  # capped: plan_summary
+                        self.model.cartesian_limits.max_trans_vel)
             path = generator.cartesian_path(request, info)
             return _Item(k, label, request, float(item.blend_radius), speed, path=path)
         except MotionError as err:
@@ -240,7 +242,7 @@ class SequenceGeometry:
         farthest TCP distance from that end, m)."""
         Q = Q[::-1] if at_end else Q
         centre = fk(self.model, Q[0])[:3, 3]
-        dense, seg = _densify(Q, CROSSING_STEP)
+        dense, seg = densify_polyline(Q, CROSSING_STEP)
         dist = np.linalg.norm(fk_batch(self.model, dense)[:, :3, 3] - centre, axis=1)
         outside = np.flatnonzero(dist >= radius)
         if outside.size == 0:
@@ -326,6 +328,10 @@ class SequenceGeometry:
     def cartesian_blend(self, a, b, q_start):
         """The Bézier blend from item ``a`` (exit) to item ``b`` (entry), solved by IK from ``q_start``."""
         label = f"blend {a.label}-{b.label}"
+        if np.linalg.norm(a.path.curve.position_at(a.exit)[0] - b.path.curve.position_at(b.entry)[0]) <= 1e-9:  # m
+            raise named(BlendFailed(f"{b.label} turns back along {a.label}: both cross the sphere at one point, and a "
+                                    f"blend cannot reverse without stopping (give {a.label} blend_radius 0)"),
+                        label, a.index)
         blend = CartesianBlend.between(a.path, b.path, a.exit, b.entry, a.radius, self.config.max_step,
                                        self.config.max_angle_step)
         if blend is None:
@@ -378,17 +384,6 @@ class SequenceGeometry:
                         label, index)
 
 
-def _densify(Q, step):
-    """Points (M, n) along the polyline Q with joint steps <= step, and the segment index of each point."""
-    rows, seg = [Q[:1]], [np.zeros(1, dtype=int)]
-    for k in range(len(Q) - 1):
-        n = max(1, int(np.ceil(np.max(np.abs(Q[k + 1] - Q[k])) / step)))
-        f = np.arange(1, n + 1)[:, None] / n
-        rows.append(Q[k] + f * (Q[k + 1] - Q[k]))
-        seg.append(np.full(n, k))
-    return np.vstack(rows), np.concatenate(seg)
-
-
 def _distinct(Q, tolerance=1e-9):
     """Q without rows equal to their predecessor (within ``tolerance`` rad)."""
     keep = np.concatenate([[True], np.linalg.norm(np.diff(Q, axis=0), axis=1) > tolerance])
@@ -408,6 +403,7 @@ class SequencePlan:
     piece_of_sample : (M,) int array — index in ``pieces`` of each trajectory sample
     stops : int — junctions with radius 0 (the trajectory comes to rest there)
     planning_time, duration : float, s
+    warnings : tuple of str — a capped speed, a scaling shared by blended items (plan_summary.sequence_warnings)
     """
 
     trajectory: JointTrajectory
@@ -418,6 +414,7 @@ class SequencePlan:
     stops: int
     planning_time: float
     duration: float
+    warnings: Tuple[str, ...] = ()
 
     @property
     def detail(self):
@@ -462,8 +459,11 @@ class SequencePlanner:
         require(guarantees)
         trajectory = JointTrajectory(self.model.joint_names, samples.t, samples.positions, samples.velocities,
                                      samples.accelerations)
-        return SequencePlan(trajectory, tcp_poses, guarantees, tuple(pieces),
-                            piece_index, len(groups) - 1, time.perf_counter() - t_begin, float(samples.t[-1]))
+        notes = sequence_warnings(self.model, [item_label(k, i.request) for k, i in enumerate(items)],
+                                  [i.request for i in items], [sorted({p.item for p in g}) for g in groups],
+                                  self.config.default_tcp_speed, DEFAULT_SCALING)
+        return SequencePlan(trajectory, tcp_poses, guarantees, tuple(pieces), piece_index, len(groups) - 1,
+                            time.perf_counter() - t_begin, float(samples.t[-1]), tuple(notes))
 
     def _pieces(self, items):
         """The pieces in motion order, split into groups at the stops (radius 0)."""

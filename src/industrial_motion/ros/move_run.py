@@ -225,7 +225,11 @@ class MoveRunner:
         status = plan_failure_status(res)
         if status is not None:
             return status
-        print_sequence_plan(res, len(items))
+        stopped = None
+        if len(res.blend_radius):  # the same items stopped at every junction: is blending faster?
+            from industrial_motion.planning.sequence import SequenceItem
+            stopped = plan([SequenceItem(i.request, 0.0) for i in items])
+        print_sequence_plan(res, len(items), stopped)
         if args.plan_only:
             return 0
         args.motion, args.frame = "program", ""
@@ -285,35 +289,64 @@ def plan_failure_status(res):
     return 1
 
 
-def print_sequence_plan(res, n_items):
+def print_sequence_plan(res, n_items, stopped=None):
     """Print a PlanSequence answer: duration, stops and, per blend, how far the TCP came from its junction
-    (against the radius) and its slowest speed there; the largest deviation from the programmed path."""
+    (against the radius) and its slowest speed there; the largest deviation from the programmed path; its
+    warnings; and the duration of ``stopped`` (the answer for the same items stopped at every junction)."""
     print(f"plan: SUCCESS, {n_items} items, {len(res.trajectory.points)} points, duration "
           f"{res.trajectory_duration:.3f} s, {res.stops} stop{'' if res.stops == 1 else 's'}, {len(res.blend_radius)} blend{'' if len(res.blend_radius) == 1 else 's'}, max deviation "
           f"outside the blends {res.max_path_deviation * 1e6:.2f} um, planning time {res.planning_time * 1e3:.1f} ms")
+    for line in getattr(res, "warnings", []):
+        print(f"warning: {line}")
     for line in blend_lines(res):
+        print(line)
+    line = stopped_line(res, stopped)
+    if line:
         print(line)
 
 
-#: A blend whose slowest TCP speed is below this fraction of the programmed speed gets a hint: stopping at such a
-#: corner can be faster (jerk-limited timing at sharp corners and small radii, docs/sequences.md).
+#: Where stopping at every junction is faster than blending, the blends whose slowest TCP speed is below this
+#: fraction of the programmed speed are named as the likely cause (jerk-limited timing at sharp corners and
+#: small radii, docs/sequences.md).
 SLOW_BLEND_FRACTION = 0.2
 
 
 def blend_lines(res):
     """One line per blend of a PlanSequence answer: its largest TCP distance from the junction against the
-    radius, its slowest TCP speed against the programmed speed (when the answer has it and it is finite), and a
-    hint below SLOW_BLEND_FRACTION of it."""
-    programmed = list(res.blend_programmed_tcp_speed) or [float("nan")] * len(res.blend_radius)
+    radius and its slowest TCP speed against the programmed speed (when the answer has it and it is finite)."""
     lines = []
     for k, (d, r, v, p) in enumerate(zip(res.blend_max_distance, res.blend_radius, res.blend_min_tcp_speed,
-                                         programmed), 1):
+                                         _programmed(res)), 1):
         vs = f" ({v / p:.0%} of the programmed {p:.3f} m/s)" if p == p and p > 0.0 else ""
-        if vs and v < SLOW_BLEND_FRACTION * p:
-            vs += ": stopping at a corner this sharp can be faster (a larger radius keeps more speed)"
         lines.append(f"blend {k}: radius {r * 1e3:.1f} mm, TCP at most {d * 1e3:.2f} mm from the junction, "
                      f"slowest TCP speed {v:.3f} m/s{vs}")
     return lines
+
+
+def _programmed(res):
+    return list(res.blend_programmed_tcp_speed) or [float("nan")] * len(res.blend_radius)
+
+
+def stopped_line(res, stopped):
+    """The blended duration of a PlanSequence answer against ``stopped`` (the same items stopped at every
+    junction; None: not planned, no line) and, where stopping is faster, the blends below SLOW_BLEND_FRACTION of
+    their programmed speed."""
+    if stopped is None:
+        return None
+    if stopped.error_code != MoveItErrorCode.SUCCESS:
+        return (f"stopped at every junction: not planned ({PLAN_NAMES.get(stopped.error_code, '?')}: "
+                f"{stopped.error_message})")
+    blended, stop = res.trajectory_duration, stopped.trajectory_duration
+    if blended <= stop:
+        return f"stopped at every junction: {stop:.3f} s; blending saves {stop - blended:.3f} s ({(stop - blended) / stop:.0%})"
+    slow = [str(k) for k, (v, p) in enumerate(zip(res.blend_min_tcp_speed, _programmed(res)), 1)
+            if p == p and p > 0.0 and v < SLOW_BLEND_FRACTION * p]
+    line = f"stopped at every junction: {stop:.3f} s, faster than blended by {blended - stop:.3f} s"
+    if slow:
+        line += (f": blend{'s' if len(slow) > 1 else ''} {', '.join(slow)} stay{'' if len(slow) > 1 else 's'} below "
+                 f"{SLOW_BLEND_FRACTION:.0%} of the programmed speed (a larger radius keeps more speed; blend_radius 0 "
+                 f"stops there instead)")
+    return line
 
 
 class _Recorder:

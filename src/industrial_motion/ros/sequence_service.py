@@ -111,6 +111,7 @@ class SequenceService:
             res.blend_programmed_tcp_speed = [b.programmed_speed if np.isfinite(b.programmed_speed) else float("nan")
                                               for b in g.blends]
             res.max_path_deviation = g.max_outside_deviation
+            res.warnings = list(plan.warnings)
             self.node.show_path(plan.tcp_poses)
             if req.execute:
                 self.node.execute(res.trajectory)
