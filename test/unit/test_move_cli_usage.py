@@ -137,6 +137,11 @@ def test_each_blend_line_gives_the_distance_from_the_junction_and_the_speed_agai
     assert stopped_line(SimpleNamespace(**{**vars(res), "trajectory_duration": 2.1}), stopped) == (
         "stopped at every junction: 2.000 s, faster than blended by 0.100 s: blend 3 stays below 20% of the "
         "programmed speed (a larger radius keeps more speed; blend_radius 0 stops there instead)")
+    scaled = SimpleNamespace(**{**vars(res), "trajectory_duration": 2.1, "warnings": [
+        "items[0] (LIN) is timed with the velocity_scaling 0.1 of items[1] (LIN): items blended together are timed "
+        "as one motion, with the smallest scaling among them (...)"]})
+    assert stopped_line(scaled, stopped) == ("stopped at every junction: 2.000 s, faster than blended by 0.100 s: "
+                                             "blended items run at the smallest scaling among them (the warning above)")
     failed = SimpleNamespace(error_code=-2, error_message="items[1] (LIN): ...", trajectory_duration=0.0)
     assert stopped_line(res, failed) == "stopped at every junction: not planned (INVALID_MOTION_PLAN: items[1] (LIN): ...)"
     assert stopped_line(res, None) is None

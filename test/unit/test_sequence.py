@@ -397,8 +397,8 @@ def test_items_blended_with_a_slower_scaled_one_and_a_capped_speed_are_warned_ab
     assert plan.warnings == (
         f"items[1] (LIN): tcp_speed 7 m/s is above cartesian_limits.max_trans_vel {vmax:g} m/s: capped to {vmax:g} m/s",
         "items[0] (LIN), items[1] (LIN) are timed with the velocity_scaling 0.1 of items[2] (LIN): items blended "
-        "together are timed as one motion, with the smallest scaling among them (blend_radius 0 at both ends of "
-        "items[2] (LIN) keeps theirs)")
+        "together are timed as one motion, with the smallest scaling among them (a stop, blend_radius 0, between "
+        "items[2] (LIN) and the items blended with it keeps theirs)")
     assert plan.guarantees.blends[1].programmed_speed == min(0.25, vmax)   # the capped speed, not 7 m/s
     assert planner.plan(square(model, 0.02)).warnings == ()
 

@@ -88,6 +88,10 @@ def summarize(model, trajectory, commanded_speed: Optional[float], velocity_scal
     return PlanSummary(length, peak, tuple(warnings))
 
 
+#: The reason in a sequence warning about a shared scaling (``move`` points to it).
+SHARED_SCALING = "items blended together are timed as one motion, with the smallest scaling among them"
+
+
 def sequence_warnings(model, labels, requests, stretches, default_speed, default_scaling):
     """Warnings of a motion sequence (srv/PlanSequence.srv ``warnings``).
 
@@ -112,7 +116,6 @@ def sequence_warnings(model, labels, requests, stretches, default_speed, default
             faster = [labels[k] for k in members if value[k] > value[low]]
             if faster:
                 out.append(f"{', '.join(faster)} {'is' if len(faster) == 1 else 'are'} timed with the {name} "
-                           f"{value[low]:g} of {labels[low]}: items blended together are timed as one motion, with "
-                           f"the smallest scaling among them (blend_radius 0 at both ends of {labels[low]} "
-                           f"keeps theirs)")
+                           f"{value[low]:g} of {labels[low]}: {SHARED_SCALING} (a stop, blend_radius 0, between "
+                           f"{labels[low]} and the items blended with it keeps theirs)")
     return out

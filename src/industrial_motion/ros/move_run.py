@@ -329,8 +329,10 @@ def _programmed(res):
 
 def stopped_line(res, stopped):
     """The blended duration of a PlanSequence answer against ``stopped`` (the same items stopped at every
-    junction; None: not planned, no line) and, where stopping is faster, the blends below SLOW_BLEND_FRACTION of
-    their programmed speed."""
+    junction; None: not planned, no line) and, where stopping is faster, why: a scaling the answer warns is
+    shared by blended items, else the blends below SLOW_BLEND_FRACTION of their programmed speed."""
+    from industrial_motion.planning.plan_summary import SHARED_SCALING
+
     if stopped is None:
         return None
     if stopped.error_code != MoveItErrorCode.SUCCESS:
@@ -342,6 +344,8 @@ def stopped_line(res, stopped):
     slow = [str(k) for k, (v, p) in enumerate(zip(res.blend_min_tcp_speed, _programmed(res)), 1)
             if p == p and p > 0.0 and v < SLOW_BLEND_FRACTION * p]
     line = f"stopped at every junction: {stop:.3f} s, faster than blended by {blended - stop:.3f} s"
+    if any(SHARED_SCALING in w for w in getattr(res, "warnings", [])):
+        return line + ": blended items run at the smallest scaling among them (the warning above)"
     if slow:
         line += (f": blend{'s' if len(slow) > 1 else ''} {', '.join(slow)} stay{'' if len(slow) > 1 else 's'} below "
                  f"{SLOW_BLEND_FRACTION:.0%} of the programmed speed (a larger radius keeps more speed; blend_radius 0 "

@@ -1,5 +1,4 @@
-"""Max / min of an array along one short axis, as one elementwise ``np.maximum`` / ``np.minimum`` per entry of
-that axis.
+"""Max of an array along one short axis, as one elementwise ``np.maximum`` per entry of that axis.
 
 numpy reduces a short axis with a fixed cost per row of the others: the largest of 6 joint ratios at each of
 3,572 samples took 187 µs with ``a.max(axis=1)`` and 29 µs this way, the largest of 2 at each of 3,572 samples
@@ -13,26 +12,17 @@ import numpy as np
 SHORT_AXIS = 8
 
 
-def _along(a, axis, pairwise, reduction):
+def max_along(a, axis=-1):
+    """``np.max(a, axis=axis)``, a new array."""
     a = np.asarray(a)
     axis = axis % a.ndim
     count = a.shape[axis]
     if count == 0 or count > SHORT_AXIS:
-        return reduction(a, axis=axis)
+        return np.max(a, axis=axis)
     index = [slice(None)] * a.ndim
     index[axis] = 0
     out = a[tuple(index)]
     for k in range(1, count):
         index[axis] = k
-        out = pairwise(out, a[tuple(index)])
-    return out
-
-
-def max_along(a, axis=-1):
-    """``np.max(a, axis=axis)``."""
-    return _along(a, axis, np.maximum, np.max)
-
-
-def min_along(a, axis=-1):
-    """``np.min(a, axis=axis)``."""
-    return _along(a, axis, np.minimum, np.min)
+        out = np.maximum(out, a[tuple(index)])  # (faster than into ``out=`` on these strided slices)
+    return out.copy() if count == 1 else out
