@@ -217,6 +217,9 @@ def test_example_program_loads_and_plans_blended(model, planner):
     ({"type": "LIN", "offset": [0, 0.1, 0], "speed": -0.2}, r"items\[0\].speed = -0.2 must be >= 0 m/s"),
     ({"type": "LIN", "offset": [0, 0.1, 0], "blend_radius": "1e-4"},
      r"items\[0\].blend_radius = '1e-4' must be a finite number \(YAML read it as text: write 0.0001, with a"),
+    ({"type": "LIN", "offset": [0, "1e-1", 0]},
+     r"items\[0\].offset = \[0, '1e-1', 0\] must be 3 finite numbers \(YAML read '1e-1' as text: write 0.1,"),
+    ({"type": "LIN", "offset": [0, True, 0]}, r"items\[0\].offset = \[0, True, 0\] must be 3 finite numbers$"),
     ({"type": "LIN", "offset": [0, 0.1, 0], "velocity_scaling": -0.5},
      r"items\[0\].velocity_scaling = -0.5 must lie in \(0, 1\]"),
 ])

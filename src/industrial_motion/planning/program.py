@@ -30,6 +30,16 @@ from industrial_motion.planning.sequence import SequenceItem
 
 def _vector(item, key, k, size):
     value = item[key]
+    text = [v for v in value if isinstance(v, (str, bool))] if isinstance(value, (list, tuple)) else []
+    if text:  # numpy would turn '1e-1' into 0.1 and True into 1.0
+        hint = ""
+        try:
+            if isinstance(text[0], str):
+                hint = (f" (YAML read {text[0]!r} as text: write {float(text[0])!r}, with a decimal point, for the "
+                        "number)")
+        except ValueError:
+            pass
+        raise ProgramError(f"items[{k}].{key} = {value!r} must be {size} finite numbers{hint}")
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -218,7 +218,7 @@ class MoveRunner:
                 return status
             if not args.plan_only:
                 items = program_items(dict(program, start=q_now.tolist()), model)   # from where the robot stands
-        print(f"== sequence of {len(items)} items: " + ", ".join(
+        print(f"== sequence of {len(items)} item{'' if len(items) == 1 else 's'}: " + ", ".join(
             i.request.motion_type.name + (f" (blend {i.blend_radius * 1e3:g} mm)" if i.blend_radius else "")
             for i in items), flush=True)
         res = plan(items)
@@ -293,7 +293,7 @@ def print_sequence_plan(res, n_items, stopped=None):
     """Print a PlanSequence answer: duration, stops and, per blend, how far the TCP came from its junction
     (against the radius) and its slowest speed there; the largest deviation from the programmed path; its
     warnings; and the duration of ``stopped`` (the answer for the same items stopped at every junction)."""
-    print(f"plan: SUCCESS, {n_items} items, {len(res.trajectory.points)} points, duration "
+    print(f"plan: SUCCESS, {n_items} item{'' if n_items == 1 else 's'}, {len(res.trajectory.points)} points, duration "
           f"{res.trajectory_duration:.3f} s, {res.stops} stop{'' if res.stops == 1 else 's'}, {len(res.blend_radius)} blend{'' if len(res.blend_radius) == 1 else 's'}, max deviation "
           f"outside the blends {res.max_path_deviation * 1e6:.2f} um, planning time {res.planning_time * 1e3:.1f} ms")
     for line in getattr(res, "warnings", []):
