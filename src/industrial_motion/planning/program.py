@@ -24,7 +24,7 @@ from industrial_motion.model.kinematics import fk
 from industrial_motion.model.rotations import rpy_matrix
 from industrial_motion.planning.generators import AuxMode, MotionRequest, MotionType
 from industrial_motion.planning.program_format import (AUX_KEYS, GOAL_KEYS, ProgramError, check_number,
-                                                       check_program_shape)
+                                                       check_program_shape, text_number_hint)
 from industrial_motion.planning.sequence import SequenceItem
 
 
@@ -32,14 +32,8 @@ def _vector(item, key, k, size):
     value = item[key]
     text = [v for v in value if isinstance(v, (str, bool))] if isinstance(value, (list, tuple)) else []
     if text:  # numpy would turn '1e-1' into 0.1 and True into 1.0
-        hint = ""
-        try:
-            if isinstance(text[0], str):
-                hint = (f" (YAML read {text[0]!r} as text: write {float(text[0])!r}, with a decimal point, for the "
-                        "number)")
-        except ValueError:
-            pass
-        raise ProgramError(f"items[{k}].{key} = {value!r} must be {size} finite numbers{hint}")
+        raise ProgramError(f"items[{k}].{key} = {value!r} must be {size} finite numbers"
+                           f"{text_number_hint(text[0], repr(text[0]))}")
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -31,15 +31,19 @@ def check_number(item, key, k, default=0.0):
     """``item[key]`` (default ``default``) as a float; ProgramError naming ``items[k].key`` unless finite."""
     value = item.get(key, default)
     if not _is_number(value):
-        hint = ""
-        if isinstance(value, str):
-            try:
-                hint = (f" (YAML read it as text: write {float(value)!r}, with a decimal point, for the number)"
-                        if math.isfinite(float(value)) else "")
-            except ValueError:
-                pass
-        raise ProgramError(f"items[{k}].{key} = {value!r} must be a finite number{hint}")
+        raise ProgramError(f"items[{k}].{key} = {value!r} must be a finite number{text_number_hint(value, 'it')}")
     return float(value)
+
+
+def text_number_hint(value, name):
+    """`` (YAML read <name> as text: write 0.0001, ...)`` for a string that is a finite number (PyYAML, YAML 1.1,
+    reads ``1e-4`` without a decimal point as text), else ``""``."""
+    try:
+        number = float(value) if isinstance(value, str) else math.nan
+    except ValueError:
+        return ""
+    return f" (YAML read {name} as text: write {number!r}, with a decimal point, for the number)" \
+        if math.isfinite(number) else ""
 
 
 def check_program_shape(program):
@@ -85,4 +89,4 @@ def check_program_shape(program):
     return kinds
 
 
-__all__ = ["ProgramError", "check_program_shape", "check_number", "MOTION_TYPES", "GOAL_KEYS", "AUX_KEYS", "ITEM_KEYS"]
+__all__ = ["ProgramError", "check_program_shape", "check_number", "text_number_hint", "MOTION_TYPES", "GOAL_KEYS", "AUX_KEYS", "ITEM_KEYS"]

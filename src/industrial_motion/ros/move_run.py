@@ -341,11 +341,11 @@ def stopped_line(res, stopped):
     blended, stop = res.trajectory_duration, stopped.trajectory_duration
     if blended <= stop:
         return f"stopped at every junction: {stop:.3f} s; blending saves {stop - blended:.3f} s ({(stop - blended) / stop:.0%})"
-    slow = [str(k) for k, (v, p) in enumerate(zip(res.blend_min_tcp_speed, _programmed(res)), 1)
-            if p == p and p > 0.0 and v < SLOW_BLEND_FRACTION * p]
     line = f"stopped at every junction: {stop:.3f} s, faster than blended by {blended - stop:.3f} s"
     if any(SHARED_SCALING in w for w in getattr(res, "warnings", [])):
         return line + ": blended items run at the smallest scaling among them (the warning above)"
+    slow = [str(k) for k, (v, p) in enumerate(zip(res.blend_min_tcp_speed, _programmed(res)), 1)
+            if p == p and p > 0.0 and v < SLOW_BLEND_FRACTION * p]
     if slow:
         line += (f": blend{'s' if len(slow) > 1 else ''} {', '.join(slow)} stay{'' if len(slow) > 1 else 's'} below "
                  f"{SLOW_BLEND_FRACTION:.0%} of the programmed speed (a larger radius keeps more speed; blend_radius 0 "
